@@ -1,0 +1,1 @@
+"""ROS-free algorithms. Nothing in this package imports rclpy or message modules."""

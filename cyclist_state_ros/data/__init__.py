@@ -1,0 +1,1 @@
+"""Datasets and recordings: TDCB reader/writer, synthetic renderer, bag I/O."""

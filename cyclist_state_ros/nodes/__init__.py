@@ -1,0 +1,1 @@
+"""Thin rclpy nodes wiring topics and parameters to cyclist_state_ros.core."""

@@ -1,0 +1,3 @@
+# Wheel ellipses of one image. header is the image's header.
+std_msgs/Header header
+WheelEllipse[] ellipses

@@ -1,0 +1,21 @@
+"""Test-wide settings: DDS stays on this machine, each pytest run in its own domain."""
+import os
+from pathlib import Path
+
+import pytest
+
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+# One domain per pytest process so parallel runs (and CI beside a developer) never cross-talk.
+os.environ.setdefault('ROS_DOMAIN_ID', str(10 + os.getpid() % 90))
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+SHARED = REPO_ROOT.parent / 'shared'
+
+
+@pytest.fixture
+def shared_data() -> Path:
+    """../shared/data, which CI always has; a user's clone may not, so skip with the reason."""
+    path = SHARED / 'data'
+    if not path.is_dir():
+        pytest.skip(f'{path} not present: real benchmark data lives only beside the CI checkout')
+    return path
