@@ -10,6 +10,7 @@ import sys
 
 # subcommand -> (module, one-line help). Each module has add_arguments(parser) and run(args) -> int.
 COMMANDS: dict[str, tuple[str, str]] = {
+    'evaluate': ('cyclist_state_ros.commands.evaluate', 'evaluate a stage or the whole graph'),
 }
 
 
