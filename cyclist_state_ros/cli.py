@@ -6,10 +6,13 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import signal
 import sys
 
 # subcommand -> (module, one-line help). Each module has add_arguments(parser) and run(args) -> int.
 COMMANDS: dict[str, tuple[str, str]] = {
+    'play': ('cyclist_state_ros.commands.play', 'publish a bag with its original timing'),
+    'echo': ('cyclist_state_ros.commands.echo', 'show collision warnings as a driver display'),
     'evaluate': ('cyclist_state_ros.commands.evaluate', 'evaluate a stage or the whole graph'),
 }
 
@@ -27,6 +30,8 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     args = build_parser().parse_args(argv)
+    # SIGTERM ends a run like Ctrl-C, so files being written are closed properly.
+    signal.signal(signal.SIGTERM, signal.default_int_handler)
     try:
         return int(importlib.import_module(args._module).run(args) or 0)
     except KeyboardInterrupt:

@@ -3,15 +3,13 @@ import math
 import os
 import subprocess
 import sys
-import time
 from pathlib import Path
 
-import pytest
-import rclpy
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 sys.path.insert(0, str(Path(__file__).resolve().parent / 'helpers'))
 from message_samples import sample_messages  # noqa: E402
+from ros_probe import RosProbe  # noqa: E402
 
 
 def fields_equal(a, b) -> bool:
@@ -28,33 +26,27 @@ def test_every_message_type_crosses_processes():
     expected = sample_messages()
     child = subprocess.Popen([sys.executable, str(Path(__file__).parent / 'helpers' /
                                                   'publish_samples.py')], env=os.environ.copy())
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    node = rclpy.create_node('message_sample_receiver', context=ctx)
-    executor = rclpy.executors.SingleThreadedExecutor(context=ctx)
-    executor.add_node(node)
     received = {}
     qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+    def child_alive() -> None:
+        assert child.poll() in (None, 0), 'publisher process failed'
+
     try:
-        for name, msg in expected.items():
-            node.create_subscription(type(msg), f'/msgtest/{name}',
-                                     lambda m, n=name: received.setdefault(n, m), qos)
-        deadline = time.monotonic() + 40.0
-        while len(received) < len(expected) and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.1)
-            assert child.poll() in (None, 0), 'publisher process failed'
-        assert sorted(received) == sorted(expected)
-        for name, msg in expected.items():
-            assert fields_equal(received[name], msg), name
-        assert received['CollisionWarningArray'].max_level == 2
-        assert math.isinf(received['CollisionWarningArray'].warnings[1].time_to_collision)
+        with RosProbe('message_sample_receiver') as probe:
+            for name, msg in expected.items():
+                probe.node.create_subscription(type(msg), f'/msgtest/{name}',
+                                               lambda m, n=name: received.setdefault(n, m), qos)
+            probe.spin_until(lambda: len(received) == len(expected), 40, check=child_alive)
     finally:
         child.terminate()
         child.wait(timeout=10)
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown(context=ctx)
+    assert sorted(received) == sorted(expected)
+    for name, msg in expected.items():
+        assert fields_equal(received[name], msg), name
+    assert received['CollisionWarningArray'].max_level == 2
+    assert math.isinf(received['CollisionWarningArray'].warnings[1].time_to_collision)
 
 
 def test_message_constants_match_core():

@@ -1,0 +1,96 @@
+"""`cyclist-state play` publishes a bag with its timing; `cyclist-state echo` shows level changes."""
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cyclist_state_ros import conversions
+from cyclist_state_ros.core.types import CollisionWarning, LEVEL_CAUTION, LEVEL_CRITICAL, \
+    LEVEL_NONE, LEVEL_WARNING
+from cyclist_state_ros.data.bag import BagWriter
+from cyclist_state_ros.nodes.common import array_to_image_msg
+
+sys.path.insert(0, str(Path(__file__).resolve().parent / 'helpers'))
+from ros_probe import RosProbe  # noqa: E402
+
+CLI = [sys.executable, '-m', 'cyclist_state_ros.cli']
+T0 = 1_418_000_000_000_000_000
+LEVELS = [LEVEL_NONE, LEVEL_NONE, LEVEL_CAUTION, LEVEL_CAUTION, LEVEL_WARNING, LEVEL_WARNING,
+          LEVEL_CRITICAL, LEVEL_CRITICAL, LEVEL_CRITICAL, LEVEL_WARNING]
+
+
+def write_warning_bag(path: Path) -> None:
+    with BagWriter(path) as bag:
+        for i, level in enumerate(LEVELS):
+            stamp = T0 + i * 100_000_000
+            header = conversions.make_header(stamp, 'camera_optical')
+            bag.write('/camera/image_raw', array_to_image_msg(
+                np.full((32, 64, 3), i, np.uint8), header), stamp)
+            ttc = 3.0 - 0.3 * i if level else math.inf
+            warning = CollisionWarning('cyclist-1', level, 0.2 * level, ttc, 10.0 - i)
+            bag.write('/cyclist/collision_warnings',
+                      conversions.warnings_to_msg(conversions.base_header(header), [warning]),
+                      stamp)
+
+
+def test_echo_prints_one_line_per_level_change(tmp_path):
+    bag = tmp_path / 'warnings_bag'
+    write_warning_bag(bag)
+    echo = subprocess.Popen(CLI + ['echo', '--duration', '60'], stdout=subprocess.PIPE,
+                            text=True, env=os.environ.copy())
+    try:
+        play = subprocess.run(CLI + ['play', str(bag), '--rate', '4', '--wait-for',
+                                     '/cyclist/collision_warnings'],
+                              capture_output=True, text=True, timeout=60, env=os.environ.copy())
+        assert play.returncode == 0, play.stderr
+        assert 'played 20 messages' in play.stdout
+    finally:
+        time.sleep(0.5)  # let the last message reach the echo process before we stop it
+        echo.send_signal(signal.SIGINT)
+        out, _ = echo.communicate(timeout=20)
+    lines = [line for line in out.splitlines() if 'cyclist-1' in line]
+    levels = [line.split()[2] for line in lines]
+    assert levels == ['CAUTION', 'WARNING', 'CRITICAL', 'WARNING'], out
+    assert 'TTC  2.4 s' in lines[0] and 'distance   8.0 m' in lines[0]
+    assert echo.returncode == 0
+
+
+def test_play_keeps_original_timing_scaled_by_rate(tmp_path):
+    bag = tmp_path / 'timing_bag'
+    write_warning_bag(bag)  # 10 frames, 0.9 s of bag time
+    from sensor_msgs.msg import Image
+    arrivals = []
+    with RosProbe('timing_probe') as probe:
+        probe.node.create_subscription(Image, '/camera/image_raw',
+                                       lambda m: arrivals.append((time.monotonic(), m.data[0])), 10)
+        play = subprocess.Popen(CLI + ['play', str(bag), '--rate', '0.5', '--start', '0.2',
+                                       '--wait-for', '/camera/image_raw'],
+                                stdout=subprocess.PIPE, text=True, env=os.environ.copy())
+        probe.spin_until(lambda: play.poll() is not None, 60)
+        probe.spin_until(lambda: len(arrivals) >= 8, 5)
+        assert play.wait(timeout=10) == 0
+    # --start 0.2 skips frames 0 and 1; 0.7 s of bag time at half speed takes >= 1.4 s.
+    assert [int(v) for _, v in arrivals] == list(range(2, 10))
+    span = arrivals[-1][0] - arrivals[0][0]
+    assert 1.3 <= span <= 4.0, span
+
+
+def test_play_rejects_bad_input(tmp_path):
+    missing = subprocess.run(CLI + ['play', str(tmp_path / 'nope')], capture_output=True,
+                             text=True, timeout=60)
+    assert missing.returncode == 2 and 'nope: bag not found' in missing.stderr
+    empty = tmp_path / 'empty'
+    empty.mkdir()
+    res = subprocess.run(CLI + ['play', str(empty)], capture_output=True, text=True, timeout=60)
+    assert res.returncode == 2 and 'not a rosbag2 folder' in res.stderr
+    bag = tmp_path / 'b'
+    write_warning_bag(bag)
+    res = subprocess.run(CLI + ['play', str(bag), '--rate', '0'], capture_output=True, text=True,
+                         timeout=60)
+    assert res.returncode == 2 and '--rate must be > 0' in res.stderr
