@@ -146,6 +146,11 @@ class BagWriter:
         from rclpy.serialization import serialize_message
         self.write_raw(topic, message_type_name(msg), stamp_ns, serialize_message(msg))
 
+    @property
+    def counts(self) -> dict[str, int]:
+        """Messages written so far, per topic."""
+        return dict(self._counts)
+
     def close(self) -> None:
         if self._closed:
             return
