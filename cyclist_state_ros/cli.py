@@ -11,6 +11,7 @@ import sys
 
 # subcommand -> (module, one-line help). Each module has add_arguments(parser) and run(args) -> int.
 COMMANDS: dict[str, tuple[str, str]] = {
+    'run': ('cyclist_state_ros.commands.run', 'run the node graph on a bag, echoing warnings'),
     'tdcb2bag': ('cyclist_state_ros.commands.tdcb2bag', 'pack a TDCB sequence into an MCAP bag'),
     'play': ('cyclist_state_ros.commands.play', 'publish a bag with its original timing'),
     'echo': ('cyclist_state_ros.commands.echo', 'show collision warnings as a driver display'),

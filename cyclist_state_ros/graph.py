@@ -1,0 +1,124 @@
+"""Start the three nodes as separate processes, watch them, stop them cleanly.
+
+Used by `cyclist-state run` and `cyclist-state bench`. Each node gets its config/<node>.param.yaml,
+the user's extra parameter file, and the Fast DDS shared-memory profile for large images.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import time
+
+NODE_NAMES = ('wheel_detector', 'ellipse_fitter', 'collision_predictor')
+
+
+def config_dir() -> Path:
+    """config/ of the source tree, or share/cyclist_state_ros/config of an install."""
+    here = Path(__file__).resolve().parents[1] / 'config'
+    if here.is_dir():
+        return here
+    return Path(sys.prefix) / 'share' / 'cyclist_state_ros' / 'config'
+
+
+def graph_environment(shared_memory: bool = True) -> dict[str, str]:
+    env = os.environ.copy()
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    if shared_memory:
+        env['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(config_dir() / 'fastdds_shm.xml')
+    env['PYTHONUNBUFFERED'] = '1'
+    return env
+
+
+@dataclass
+class NodeProcess:
+    name: str
+    process: subprocess.Popen
+    log_path: Path
+    reported_dead: bool = False
+
+    @property
+    def alive(self) -> bool:
+        return self.process.poll() is None
+
+    def log_tail(self, lines: int = 15) -> str:
+        try:
+            return '\n'.join(self.log_path.read_text(errors='replace').splitlines()[-lines:])
+        except OSError:
+            return ''
+
+
+@dataclass
+class NodeGraph:
+    """The running node processes. Use as a context manager: exit stops them all."""
+
+    log_dir: Path
+    params_file: Path | None = None
+    node_args: dict[str, list[str]] = field(default_factory=dict)
+    nodes: dict[str, NodeProcess] = field(default_factory=dict)
+
+    def start(self, names: tuple[str, ...] = NODE_NAMES) -> None:
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        env = graph_environment()
+        for name in names:
+            self.start_node(name, env)
+
+    def start_node(self, name: str, env: dict[str, str] | None = None) -> NodeProcess:
+        if name not in NODE_NAMES:
+            raise ValueError(f'unknown node {name!r}; nodes are {", ".join(NODE_NAMES)}')
+        cmd = [sys.executable, '-m', f'cyclist_state_ros.nodes.{name}', '--ros-args']
+        default_params = config_dir() / f'{name}.param.yaml'
+        if default_params.is_file():
+            cmd += ['--params-file', str(default_params)]
+        if self.params_file is not None:
+            if not Path(self.params_file).is_file():
+                raise FileNotFoundError(f'{self.params_file}: parameter file not found')
+            cmd += ['--params-file', str(self.params_file)]
+        cmd += self.node_args.get(name, [])
+        log_path = self.log_dir / f'{name}.log'
+        log = open(log_path, 'ab')
+        proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT,
+                                env=env or graph_environment(), start_new_session=True)
+        log.close()
+        self.nodes[name] = NodeProcess(name, proc, log_path)
+        return self.nodes[name]
+
+    def dead_nodes(self) -> list[NodeProcess]:
+        """Nodes that exited since start (each reported once)."""
+        dead = []
+        for node in self.nodes.values():
+            if not node.alive and not node.reported_dead:
+                node.reported_dead = True
+                dead.append(node)
+        return dead
+
+    def kill_node(self, name: str) -> None:
+        """Hard-kill one node (fault injection for tests)."""
+        node = self.nodes[name]
+        node.process.kill()
+        node.process.wait(timeout=10)
+        node.reported_dead = True
+
+    def stop(self, timeout: float = 10.0) -> dict[str, int]:
+        """SIGINT every node, then SIGKILL what is still up after timeout; exit codes by name."""
+        for node in self.nodes.values():
+            if node.alive:
+                node.process.send_signal(signal.SIGINT)
+        deadline = time.monotonic() + timeout
+        codes = {}
+        for name, node in self.nodes.items():
+            try:
+                codes[name] = node.process.wait(timeout=max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                node.process.kill()
+                codes[name] = node.process.wait()
+        return codes
+
+    def __enter__(self) -> 'NodeGraph':
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()

@@ -1,0 +1,196 @@
+"""One run of the whole graph: nodes as processes, a bag played into them, warnings echoed.
+
+The run process itself holds the bag player, the warning echo and the optional recorder.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+import os
+from pathlib import Path
+import sys
+import tempfile
+import threading
+import time
+
+from cyclist_state_ros.graph import NodeGraph, graph_environment
+
+INPUT_TOPICS = {'/camera/image_raw': 'sensor_msgs/msg/Image',
+                '/camera/camera_info': 'sensor_msgs/msg/CameraInfo',
+                '/vehicle/odometry': 'nav_msgs/msg/Odometry'}
+OUTPUT_TOPICS = {'/cyclist/wheels': 'cyclist_state_msgs/msg/WheelDetectionArray',
+                 '/cyclist/ellipses': 'cyclist_state_msgs/msg/WheelEllipseArray',
+                 '/cyclist/states': 'cyclist_state_msgs/msg/CyclistStateArray',
+                 '/cyclist/collision_warnings': 'cyclist_state_msgs/msg/CollisionWarningArray'}
+# Who must be connected before the first frame goes out: (topic, subscribers expected).
+READY_SUBSCRIBERS = (('/camera/image_raw', 2), ('/camera/camera_info', 1))
+
+
+@dataclass
+class RunOptions:
+    bag: Path | None
+    rate: float = 1.0
+    record: Path | None = None
+    params: Path | None = None
+    log_dir: Path | None = None
+    ready_timeout_s: float = 90.0
+    drain_timeout_s: float = 10.0
+
+    def __post_init__(self) -> None:
+        if not self.rate > 0:
+            raise ValueError(f'--rate must be > 0, got {self.rate}')
+        if self.params is not None and not Path(self.params).is_file():
+            raise FileNotFoundError(f'{self.params}: parameter file not found')
+        if self.record is not None and Path(self.record).exists():
+            raise ValueError(f'{self.record}: recording bag already exists')
+
+
+class GraphRun:
+
+    def __init__(self, options: RunOptions) -> None:
+        self.options = options
+        self.log_dir = Path(options.log_dir or tempfile.mkdtemp(prefix='cyclist-state-run-'))
+        self.last_image_stamp_ns = 0
+        self.last_warning_stamp_ns = -1
+
+    def execute(self) -> int:
+        # This process joins the same shared-memory transport as the nodes.
+        os.environ.update(graph_environment())
+        import rclpy
+        from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+
+        from cyclist_state_ros.data.bag import BagReader
+        from cyclist_state_ros.nodes.bag_player import BagPlayer, PlayOptions
+        from cyclist_state_ros.nodes.recorder import Recorder
+        from cyclist_state_ros.nodes.warning_echo import WarningEcho
+        from cyclist_state_ros import conversions
+
+        bag = BagReader(self.options.bag) if self.options.bag is not None else None
+        if bag is not None and '/camera/image_raw' not in bag.topics:
+            raise ValueError(f'{self.options.bag}: has no /camera/image_raw topic to run on')
+        rclpy.init()
+        graph = NodeGraph(self.log_dir, self.options.params)
+        executor = MultiThreadedExecutor(num_threads=2)
+        nodes = []
+        stop = threading.Event()
+        status = 1
+        try:
+            graph.start()
+            print(f'started {", ".join(graph.nodes)} (logs in {self.log_dir})', flush=True)
+
+            def on_warnings(msg) -> None:
+                self.last_warning_stamp_ns = max(self.last_warning_stamp_ns,
+                                                 conversions.stamp_to_ns(msg.header.stamp))
+            echo = WarningEcho(on_message=on_warnings)
+            nodes.append(echo)
+            recorder = None
+            if self.options.record is not None:
+                topics = {**INPUT_TOPICS, **OUTPUT_TOPICS}
+                if bag is not None:
+                    topics.update({t: m for t, m in bag.topics.items()
+                                   if t.startswith('/ground_truth/')})
+                recorder = Recorder(self.options.record, topics)
+                nodes.append(recorder)
+            player = None
+            if bag is not None:
+                player = BagPlayer(bag, PlayOptions(rate=self.options.rate,
+                                                    topics=tuple(t for t in bag.topics
+                                                                 if t in INPUT_TOPICS)),
+                                   node_name='cyclist_state_player')
+                nodes.append(player)
+            for n in nodes:
+                executor.add_node(n)
+            spin_thread = threading.Thread(target=self._spin, args=(executor, stop), daemon=True)
+            spin_thread.start()
+
+            if not self._wait_ready(graph, player, echo):
+                return 1
+            if player is None:
+                print('graph ready; running on live topics (Ctrl-C to stop)', flush=True)
+                while not self._report_dead(graph):
+                    time.sleep(0.2)
+                return 1
+            print(f'graph ready; playing {self.options.bag} at rate {self.options.rate}',
+                  flush=True)
+            dead = []
+
+            def should_stop() -> bool:
+                dead.extend(graph.dead_nodes())
+                return bool(dead) or not rclpy.ok()
+
+            def on_progress(stamp_ns: int) -> None:
+                self.last_image_stamp_ns = max(self.last_image_stamp_ns, stamp_ns)
+
+            player.play(should_stop=should_stop, on_progress=on_progress)
+            if dead:
+                self._print_dead(dead)
+                return 1
+            # Let the last frames through the pipeline before judging the run.
+            deadline = time.monotonic() + self.options.drain_timeout_s
+            while (self.last_warning_stamp_ns < self.last_image_stamp_ns
+                   and time.monotonic() < deadline and not graph.dead_nodes()):
+                time.sleep(0.05)
+            if self._report_dead(graph):
+                return 1
+            print(f'bag done: {player.published} messages played, {echo.messages} warning '
+                  f'arrays received, highest level {echo.display.max_level_seen}', flush=True)
+            status = 0
+        except (KeyboardInterrupt, ExternalShutdownException):
+            print('interrupted: stopping every node', flush=True)
+            status = 130
+        finally:
+            stop.set()
+            codes = graph.stop()
+            failed = {n: c for n, c in codes.items() if c not in (0, -2, 130)}
+            if failed and status == 0:
+                print(f'error: nodes exited uncleanly: {failed}', file=sys.stderr)
+                status = 1
+            executor.shutdown()
+            for n in nodes:
+                if hasattr(n, 'close'):
+                    n.close()
+                n.destroy_node()
+            rclpy.try_shutdown()
+        return status
+
+    @staticmethod
+    def _spin(executor, stop: threading.Event) -> None:
+        while not stop.is_set():
+            try:
+                executor.spin_once(timeout_sec=0.05)
+            except Exception:  # noqa: BLE001  shutdown races end the loop
+                if stop.is_set():
+                    return
+                raise
+
+    def _wait_ready(self, graph: NodeGraph, player, echo) -> bool:
+        deadline = time.monotonic() + self.options.ready_timeout_s
+        pending = ['warnings publisher']
+        while time.monotonic() < deadline:
+            if self._report_dead(graph):
+                return False
+            pending = []
+            if echo.count_publishers('/cyclist/collision_warnings') < 1:
+                pending.append('a publisher of /cyclist/collision_warnings')
+            if player is not None:
+                for topic, count in READY_SUBSCRIBERS:
+                    pub = player.publishers_by_topic.get(topic)
+                    if pub is not None and pub.get_subscription_count() < count:
+                        pending.append(f'{count} subscribers on {topic}')
+            if not pending:
+                return True
+            time.sleep(0.1)
+        print(f'error: graph not ready after {self.options.ready_timeout_s:.0f} s: waiting for '
+              f'{", ".join(pending)} (node logs in {self.log_dir})', file=sys.stderr)
+        return False
+
+    def _report_dead(self, graph: NodeGraph) -> bool:
+        dead = graph.dead_nodes()
+        if dead:
+            self._print_dead(dead)
+        return bool(dead)
+
+    @staticmethod
+    def _print_dead(dead) -> None:
+        for node in dead:
+            print(f'error: node {node.name} died (exit code {node.process.returncode}); '
+                  f'last log lines:\n{node.log_tail()}', file=sys.stderr, flush=True)
