@@ -1,0 +1,748 @@
+"""Arc-based ellipse detection (seed thesis section 3.3, after Prasad et al. 2012 and Fornaciari et
+al. 2014), in a wheel box or in a whole image. ROS-free: numpy and OpenCV only.
+
+Steps, all vectorised over arcs and candidates:
+1. Edges: Gaussian blur, Sobel Gx, Gy, Canny on those derivatives with automatic thresholds (high =
+   a percentile of the gradient magnitude, low = a fixed ratio of it).
+2. Gradient-sign split: edge pixels with sign(Gx) * sign(Gy) > 0 and < 0 go to two sets (eq. 3.1).
+   An ellipse's edge changes sign exactly at its left/right/top/bottom points, so each set's
+   8-connected components (edge linking; junction pixels removed so a spoke does not fuse with
+   the rim) are arcs lying within one quadrant of their ellipse.
+3. Convexity (eq. 3.2): whether an arc bulges toward one or the other corner of its bounding box
+   (which side of the box diagonal its pixels lie on). With the sign this gives the quadrant class
+   I (top right), II (top left), III (bottom left), IV (bottom right). Short and straight arcs go.
+4. Arc pairs and triplets from consecutive quadrants under the mutual-position constraints (II
+   left of I, III below II, IV right of III, I above IV); in box mode also opposite pairs and
+   four-arc sets, with a few arcs per quadrant.
+5. Ellipse estimation: direct least squares (Fitzgibbon, in the numerically stable Halir-Flusser
+   form) from per-arc scatter matrices, so a candidate's fit costs one 6x6 sum and a 3x3 eigen
+   problem. Each arc's approximate geometric (Sampson) RMS distance to the fit must stay small.
+6. Validation: `support` = fraction of the ellipse perimeter (arc-length weighted samples) that has
+   an edge pixel within 1 px whose gradient direction agrees with the ellipse normal (within about
+   30 degrees). Survivors are refined by refitting to all agreeing edge pixels near them.
+7. Clustering: near-duplicate ellipses (center, axes, angle) keep only the best supported.
+
+Box mode (`fit_wheel_ellipse`) works on the box plus a margin, resized so that its longer side is
+`work_size` px (small crops are upscaled), and picks the tyre's outer contour: among the
+well-supported candidates that fit the box, the largest one concentric with the best.
+Angles follow core.types.Ellipse: major axis from image +x toward +y, in [0, pi).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+import math
+from typing import Sequence
+
+import cv2
+import numpy as np
+
+from cyclist_state_ros.core.types import Ellipse, WheelDetection, WheelEllipse
+
+ENCODINGS = ('mono8', 'bgr8', 'rgb8')
+_N_BINS = 8                       # gradient-orientation bins (mod pi) for validation
+_MIN_HIGH_THRESHOLD = 24.0        # Canny high threshold floor (Sobel units): no edges from noise
+_STRAIGHTNESS_MIN = 0.04          # convexity |offset| / box area below this: a straight segment
+
+
+@dataclass
+class EllipseFitParams:
+    """The detector's few parameters. RANGES gives each one's allowed (min, max)."""
+
+    canny_percentile: float = 80.0
+    """Canny high threshold = this percentile of the gradient magnitude (low = 0.4 x high)."""
+    blur_sigma: float = 1.0
+    """Gaussian blur before the derivatives, px (of the working image)."""
+    min_arc_length: int = 8
+    """Arcs with fewer edge pixels are dropped (working-image px)."""
+    max_arc_residual: float = 1.2
+    """An arc may lie at most this RMS distance (px) from its candidate ellipse."""
+    min_support: float = 0.45
+    """Ellipses whose perimeter is less supported than this are rejected; in box mode 'no good one'."""
+    min_axis_ratio: float = 0.08
+    """Smallest semi-minor / semi-major accepted (edge-on wheels go down to about 0.1)."""
+    work_size: int = 96
+    """Box mode: the crop's longer side is resized to this many px (small crops are upscaled)."""
+    box_margin: float = 0.2
+    """Box mode: fraction of the box width/height added on each side (boxes may cut the wheel)."""
+    max_arcs_per_quadrant: int = 6
+    """Box mode: only the longest arcs of each quadrant class are combined."""
+
+    RANGES = {
+        'canny_percentile': (50.0, 99.0),
+        'blur_sigma': (0.0, 4.0),
+        'min_arc_length': (3, 200),
+        'max_arc_residual': (0.3, 5.0),
+        'min_support': (0.05, 1.0),
+        'min_axis_ratio': (0.02, 1.0),
+        'work_size': (32, 512),
+        'box_margin': (0.0, 1.0),
+        'max_arcs_per_quadrant': (1, 16),
+    }
+
+    def __post_init__(self) -> None:
+        self.validate()
+
+    def validate(self) -> None:
+        for f in fields(self):
+            low, high = self.RANGES[f.name]
+            value = getattr(self, f.name)
+            if not (low <= value <= high):
+                raise ValueError(f'ellipse fit parameter {f.name}={value!r} is outside [{low}, {high}]')
+
+    @classmethod
+    def descriptions(cls) -> dict[str, str]:
+        """Parameter name -> one-line description (the attribute docstrings above)."""
+        return dict(_PARAM_DOCS)
+
+
+_PARAM_DOCS = {
+    'canny_percentile': 'Canny high threshold = this percentile of gradient magnitude (low = 0.4x)',
+    'blur_sigma': 'Gaussian blur sigma before the derivatives (working-image px)',
+    'min_arc_length': 'arcs with fewer edge pixels are dropped (working-image px)',
+    'max_arc_residual': 'largest RMS distance (px) of an arc from its candidate ellipse',
+    'min_support': 'smallest fraction of the perimeter backed by edges; below: no good ellipse',
+    'min_axis_ratio': 'smallest semi-minor / semi-major accepted (edge-on wheels ~0.1)',
+    'work_size': 'box mode: crop longer side resized to this many px (small crops upscaled)',
+    'box_margin': 'box mode: fraction of the box size added on each side',
+    'max_arcs_per_quadrant': 'box mode: the longest arcs per quadrant class that are combined',
+}
+
+
+@dataclass
+class BoxFit:
+    """Result for one box: the ellipse (or None) and, when None, why."""
+
+    ellipse: WheelEllipse | None
+    reason: str = ''
+    n_arcs: int = 0
+    n_candidates: int = 0
+
+
+# ---------------------------------------------------------------------------------------------
+# Image preparation
+
+def to_gray(image: np.ndarray, encoding: str | None = None) -> np.ndarray:
+    """uint8 gray image from mono8 (H, W) / (H, W, 1) or bgr8 / rgb8 (H, W, 3) arrays."""
+    if not isinstance(image, np.ndarray):
+        raise ValueError(f'image must be a numpy array, got {type(image).__name__}')
+    if image.ndim == 3 and image.shape[2] == 1:
+        image = image[:, :, 0]
+    if image.ndim == 2:
+        if encoding not in (None, 'mono8'):
+            raise ValueError(f'image of shape {image.shape} does not match encoding {encoding!r}')
+        gray = image
+    elif image.ndim == 3 and image.shape[2] == 3:
+        encoding = encoding or 'bgr8'
+        if encoding not in ('bgr8', 'rgb8'):
+            raise ValueError(f'image of shape {image.shape} does not match encoding {encoding!r}')
+        image = np.ascontiguousarray(image)
+        if image.dtype != np.uint8:
+            raise ValueError(f'image dtype must be uint8, got {image.dtype}')
+        gray = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY if encoding == 'bgr8' else cv2.COLOR_RGB2GRAY)
+    else:
+        raise ValueError(f'image must be (H, W), (H, W, 1) or (H, W, 3), got shape {image.shape}')
+    if gray.dtype != np.uint8:
+        raise ValueError(f'image dtype must be uint8, got {gray.dtype}')
+    return np.ascontiguousarray(gray)
+
+
+# ---------------------------------------------------------------------------------------------
+# Edges and arcs
+
+@dataclass
+class _Edges:
+    edges: np.ndarray          # uint8 0/1 Canny map
+    dx: np.ndarray             # int16 Sobel derivatives
+    dy: np.ndarray
+    orient_bin: np.ndarray     # int8 gradient orientation bin (mod pi) at every pixel
+    support_maps: np.ndarray   # (N_BINS, H, W) bool: an edge of bin k-1..k+1 within 1 px
+
+
+def _edges(gray: np.ndarray, params: EllipseFitParams) -> _Edges:
+    if params.blur_sigma > 0.0:
+        gray = cv2.GaussianBlur(gray, (0, 0), params.blur_sigma)
+    dx = cv2.Sobel(gray, cv2.CV_16S, 1, 0, ksize=3)
+    dy = cv2.Sobel(gray, cv2.CV_16S, 0, 1, ksize=3)
+    fx, fy = dx.astype(np.float32), dy.astype(np.float32)
+    magnitude = cv2.magnitude(fx, fy)
+    high = max(float(np.percentile(magnitude, params.canny_percentile)), _MIN_HIGH_THRESHOLD)
+    edges = cv2.Canny(dx, dy, 0.4 * high, high, L2gradient=True)
+    edges = (edges > 0).astype(np.uint8)
+    phase = np.arctan2(fy, fx) % np.pi
+    orient_bin = (np.floor(phase * (_N_BINS / np.pi)).astype(np.int8)) % _N_BINS
+    kernel = np.ones((3, 3), np.uint8)
+    per_bin = [((orient_bin == k) & (edges > 0)).astype(np.uint8) for k in range(_N_BINS)]
+    maps = np.empty((_N_BINS,) + gray.shape, dtype=bool)
+    for k in range(_N_BINS):
+        near = per_bin[k - 1] | per_bin[k] | per_bin[(k + 1) % _N_BINS]
+        maps[k] = cv2.dilate(near, kernel) > 0
+    return _Edges(edges, dx, dy, orient_bin, maps)
+
+
+@dataclass
+class _Arcs:
+    quadrant: np.ndarray       # (n,) 0..3 for I..IV
+    bbox: np.ndarray           # (n, 4) x_min, y_min, x_max, y_max (px)
+    length: np.ndarray         # (n,) edge pixels
+    mean: np.ndarray           # (n, 2)
+    scatter: np.ndarray        # (n+1, 6, 6) normalised design scatter; last row zeros (padding)
+    grad_scatter: np.ndarray   # (n+1, 6, 6) scatter of the conic's gradient rows
+    points: list               # per arc (m, 2) float pixel coordinates
+    origin: tuple[float, float]
+    scale: float               # normalised = (pixel - origin) / scale
+
+
+def _design(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    return np.stack([u * u, u * v, v * v, u, v, np.ones_like(u)], axis=1)
+
+
+def _junctions(mask: np.ndarray) -> np.ndarray:
+    """Pixels where >= 3 branches meet: >= 3 runs of set pixels around their 8-neighbour ring.
+
+    Counting runs (not neighbours) leaves the 4-connected staircases of Canny lines intact.
+    """
+    p = np.pad(mask, 1)
+    h, w = mask.shape
+    ring = [p[0:h, 1:w + 1], p[0:h, 2:w + 2], p[1:h + 1, 2:w + 2], p[2:h + 2, 2:w + 2],
+            p[2:h + 2, 1:w + 1], p[2:h + 2, 0:w], p[1:h + 1, 0:w], p[0:h, 0:w]]
+    runs = np.zeros((h, w), np.uint8)
+    for k in range(8):
+        runs += (ring[k] == 0) & (ring[(k + 1) % 8] > 0)
+    return (runs >= 3) & (mask > 0)
+
+
+def _arcs(e: _Edges, params: EllipseFitParams) -> _Arcs:
+    h, w = e.edges.shape
+    sign = np.sign(e.dx.astype(np.int32) * e.dy.astype(np.int32))
+    labels_all = np.zeros((h, w), np.int32)
+    n_total = 0
+    for s in (1, -1):
+        mask = ((e.edges > 0) & (sign == s)).astype(np.uint8)
+        # Junctions split arcs from spokes, frames and texture that touch them.
+        mask[_junctions(mask)] = 0
+        n, labels = cv2.connectedComponents(mask, connectivity=8, ltype=cv2.CV_32S)
+        if n > 1:
+            labels_all[labels > 0] = labels[labels > 0] + n_total
+            n_total += n - 1
+    ys, xs = np.nonzero(labels_all)
+    lab = labels_all[ys, xs] - 1
+    origin = (w / 2.0, h / 2.0)
+    scale = max(w, h) / 2.0
+    empty = _Arcs(np.zeros(0, int), np.zeros((0, 4)), np.zeros(0, int), np.zeros((0, 2)),
+                  np.zeros((1, 6, 6)), np.zeros((1, 6, 6)), [], origin, scale)
+    if n_total == 0:
+        return empty
+    length = np.bincount(lab, minlength=n_total)
+    keep = length >= params.min_arc_length
+    x_min = np.full(n_total, np.inf)
+    y_min = np.full(n_total, np.inf)
+    x_max = np.full(n_total, -np.inf)
+    y_max = np.full(n_total, -np.inf)
+    np.minimum.at(x_min, lab, xs)
+    np.minimum.at(y_min, lab, ys)
+    np.maximum.at(x_max, lab, xs)
+    np.maximum.at(y_max, lab, ys)
+    safe = np.maximum(length, 1)
+    mx = np.bincount(lab, xs, minlength=n_total) / safe
+    my = np.bincount(lab, ys, minlength=n_total) / safe
+    bw, bh = x_max - x_min, y_max - y_min
+    keep &= (bw >= 1) & (bh >= 1)
+    arc_sign = np.zeros(n_total, int)
+    arc_sign[lab] = sign[ys, xs]
+    # Convexity: offset of the mean point from the box diagonal joining the arc's ends.
+    with np.errstate(invalid='ignore', divide='ignore'):
+        neg_offset = (bw * (my - y_min) - bh * (mx - x_min)) / (bw * bh)          # I: < 0, III: > 0
+        pos_offset = (bw * (my - y_max) + bh * (mx - x_min)) / (bw * bh)          # II: < 0, IV: > 0
+    offset = np.where(arc_sign < 0, neg_offset, pos_offset)
+    keep &= np.abs(offset) >= _STRAIGHTNESS_MIN
+    quadrant = np.where(arc_sign < 0, np.where(offset < 0, 0, 2), np.where(offset < 0, 1, 3))
+    idx = np.nonzero(keep)[0]
+    if idx.size == 0:
+        return empty
+    remap = np.full(n_total, -1)
+    remap[idx] = np.arange(idx.size)
+    sel = remap[lab] >= 0
+    xs, ys, lab = xs[sel], ys[sel], remap[lab[sel]]
+    order = np.argsort(lab, kind='stable')
+    xs, ys, lab = xs[order], ys[order], lab[order]
+    u = (xs - origin[0]) / scale
+    v = (ys - origin[1]) / scale
+    d = _design(u, v)
+    zeros, ones = np.zeros_like(u), np.ones_like(u)
+    gu = np.stack([2 * u, v, zeros, ones, zeros, zeros], axis=1)
+    gv = np.stack([zeros, u, 2 * v, zeros, ones, zeros], axis=1)
+    starts = np.r_[0, np.nonzero(np.diff(lab))[0] + 1]
+    n = idx.size
+    scatter = np.zeros((n + 1, 6, 6))
+    grad = np.zeros((n + 1, 6, 6))
+    scatter[:n] = np.add.reduceat(d[:, :, None] * d[:, None, :], starts, axis=0)
+    grad[:n] = np.add.reduceat(gu[:, :, None] * gu[:, None, :] + gv[:, :, None] * gv[:, None, :],
+                               starts, axis=0)
+    pts = np.stack([xs, ys], axis=1).astype(float)
+    points = np.split(pts, starts[1:])
+    return _Arcs(quadrant[idx], np.stack([x_min, y_min, x_max, y_max], 1)[idx], length[idx],
+                 np.stack([mx, my], 1)[idx], scatter, grad, points, origin, scale)
+
+
+# ---------------------------------------------------------------------------------------------
+# Candidates: sets of arcs, one per quadrant (-1 = none)
+
+def _position_ok(arcs: _Arcs, combos: np.ndarray, tol: float) -> np.ndarray:
+    """Mutual-position constraints between arcs of consecutive quadrants (and opposite ones)."""
+    ok = np.ones(len(combos), bool)
+    b = np.vstack([arcs.bbox, np.full((1, 4), np.nan)])
+    m = np.vstack([arcs.mean, np.full((1, 2), np.nan)])
+    q = [combos[:, k] for k in range(4)]
+    has = [c >= 0 for c in q]
+    rules = [
+        (0, 1, lambda i, j: b[j, 2] <= b[i, 0] + tol),      # II left of I
+        (1, 2, lambda i, j: b[j, 1] >= b[i, 3] - tol),      # III below II
+        (2, 3, lambda i, j: b[j, 0] >= b[i, 2] - tol),      # IV right of III
+        (3, 0, lambda i, j: b[j, 3] <= b[i, 1] + tol),      # I above IV
+        (0, 2, lambda i, j: (m[j, 0] < m[i, 0]) & (m[j, 1] > m[i, 1])),   # III left-below I
+        (1, 3, lambda i, j: (m[j, 0] > m[i, 0]) & (m[j, 1] > m[i, 1])),   # IV right-below II
+    ]
+    for qi, qj, rule in rules:
+        both = has[qi] & has[qj]
+        if both.any():
+            ok[both] &= rule(q[qi][both], q[qj][both])
+    return ok
+
+
+def _box_combos(arcs: _Arcs, params: EllipseFitParams, tol: float) -> np.ndarray:
+    """Every set of <= 1 arc per quadrant (>= 2 arcs) among the longest per quadrant."""
+    options = []
+    for quad in range(4):
+        members = np.nonzero(arcs.quadrant == quad)[0]
+        members = members[np.argsort(-arcs.length[members], kind='stable')]
+        options.append(np.r_[members[:params.max_arcs_per_quadrant], -1])
+    grid = np.stack(np.meshgrid(*options, indexing='ij'), axis=-1).reshape(-1, 4)
+    grid = grid[(grid >= 0).sum(1) >= 2]
+    return grid[_position_ok(arcs, grid, tol)]
+
+
+def _full_combos(arcs: _Arcs, params: EllipseFitParams, tol: float) -> np.ndarray:
+    """Pairs of consecutive-quadrant arcs that fit one ellipse, joined into triplets."""
+    by_quad = [np.nonzero(arcs.quadrant == q)[0] for q in range(4)]
+    pair_sets = []
+    for qa in range(4):
+        qb = (qa + 1) % 4
+        ia, ib = np.meshgrid(by_quad[qa], by_quad[qb], indexing='ij')
+        combos = np.full((ia.size, 4), -1)
+        combos[:, qa], combos[:, qb] = ia.ravel(), ib.ravel()
+        combos = combos[_position_ok(arcs, combos, tol)]
+        if len(combos):
+            conic, ok = _fit(arcs, combos)
+            ok &= _arc_residual_ok(arcs, combos, conic, params)
+            combos = combos[ok]
+        pair_sets.append(combos)
+    triplets = []
+    for qa in range(4):
+        # Pairs (qa, qa+1) and (qa+1, qa+2) sharing the qa+1 arc.
+        qm, qb = (qa + 1) % 4, (qa + 2) % 4
+        first, second = pair_sets[qa], pair_sets[qm]
+        if not len(first) or not len(second):
+            continue
+        shared = np.intersect1d(first[:, qm], second[:, qm])
+        for arc in shared:
+            left = first[first[:, qm] == arc][:, qa]
+            right = second[second[:, qm] == arc][:, qb]
+            la, rb = np.meshgrid(left, right, indexing='ij')
+            combos = np.full((la.size, 4), -1)
+            combos[:, qa], combos[:, qm], combos[:, qb] = la.ravel(), arc, rb.ravel()
+            triplets.append(combos)
+    parts = [p for p in pair_sets if len(p)] + triplets
+    if not parts:
+        return np.zeros((0, 4), int)
+    combos = np.vstack(parts)
+    return combos[_position_ok(arcs, combos, tol)]
+
+
+# ---------------------------------------------------------------------------------------------
+# Direct least-squares fitting (Halir-Flusser), batched
+
+_C1_INV = np.array([[0.0, 0.0, 0.5], [0.0, -1.0, 0.0], [0.5, 0.0, 0.0]])
+
+
+def _fit_scatter(s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(k, 6, 6) scatter matrices -> (k, 6) ellipse-constrained conics and a validity mask."""
+    s1, s2, s3 = s[:, :3, :3], s[:, :3, 3:], s[:, 3:, 3:]
+    ridge = 1e-10 * (np.trace(s3, axis1=1, axis2=2)[:, None, None] + 1e-12) * np.eye(3)
+    t = -np.linalg.solve(s3 + ridge, np.transpose(s2, (0, 2, 1)))
+    m = _C1_INV @ (s1 + s2 @ t)
+    evals, evecs = np.linalg.eig(m)
+    evecs = evecs.real
+    cond = 4.0 * evecs[:, 0, :] * evecs[:, 2, :] - evecs[:, 1, :] ** 2
+    cond = np.where(np.abs(evals.imag) < 1e-9, cond, -np.inf)
+    best = np.argmax(cond, axis=1)
+    ok = cond[np.arange(len(s)), best] > 0.0
+    a1 = evecs[np.arange(len(s)), :, best]
+    a2 = (t @ a1[:, :, None])[:, :, 0]
+    conic = np.concatenate([a1, a2], axis=1)
+    ok &= np.all(np.isfinite(conic), axis=1)
+    return conic, ok
+
+
+def _fit(arcs: _Arcs, combos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    s = arcs.scatter[combos].sum(axis=1)     # -1 indexes the zero padding row
+    return _fit_scatter(s)
+
+
+def _arc_residual_ok(arcs: _Arcs, combos: np.ndarray, conic: np.ndarray,
+                     params: EllipseFitParams) -> np.ndarray:
+    """Each arc's approximate RMS Sampson distance (px) to the conic <= max_arc_residual."""
+    s = arcs.scatter[combos]                  # (k, 4, 6, 6)
+    g = arcs.grad_scatter[combos]
+    c4 = conic[:, None, :, None]
+    num = (np.matmul(s, c4)[..., 0] * conic[:, None, :]).sum(-1)
+    den = (np.matmul(g, c4)[..., 0] * conic[:, None, :]).sum(-1)
+    present = combos >= 0
+    with np.errstate(invalid='ignore', divide='ignore'):
+        rms = np.sqrt(np.abs(num) / den) * arcs.scale
+    ok = np.where(present, rms <= params.max_arc_residual, True)
+    return ok.all(axis=1) & np.all(np.where(present, den > 0, True), axis=1)
+
+
+def _geometric(conic: np.ndarray, origin: tuple[float, float], scale: float
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """(k, 6) conics in normalised coordinates -> (k, 5) cx, cy, a, b, angle in pixels."""
+    a, b, c, d, e, f = conic.T
+    det = 4 * a * c - b * b
+    with np.errstate(invalid='ignore', divide='ignore'):
+        x0 = (b * e - 2 * c * d) / det
+        y0 = (b * d - 2 * a * e) / det
+        fc = f + 0.5 * (d * x0 + e * y0)
+        q = np.stack([np.stack([a, b / 2], -1), np.stack([b / 2, c], -1)], -2) / (-fc)[:, None, None]
+    ok = np.isfinite(q).all(axis=(1, 2)) & (det > 0)
+    q = np.where(ok[:, None, None], q, np.eye(2))
+    evals, evecs = np.linalg.eigh(q)
+    ok &= evals[:, 0] > 0
+    evals = np.where(ok[:, None], evals, 1.0)
+    semi_major = 1.0 / np.sqrt(evals[:, 0])
+    semi_minor = 1.0 / np.sqrt(evals[:, 1])
+    angle = np.arctan2(evecs[:, 1, 0], evecs[:, 0, 0]) % np.pi
+    geo = np.stack([x0 * scale + origin[0], y0 * scale + origin[1],
+                    semi_major * scale, semi_minor * scale, angle], axis=1)
+    return geo, ok & np.isfinite(geo).all(axis=1)
+
+
+# ---------------------------------------------------------------------------------------------
+# Validation
+
+def _perimeter_samples(geo: np.ndarray, n: int) -> tuple[np.ndarray, ...]:
+    t = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
+    cx, cy, a, b, ang = (geo[:, k:k + 1] for k in range(5))
+    ct, st = np.cos(t)[None], np.sin(t)[None]
+    ca, sa = np.cos(ang), np.sin(ang)
+    px = cx + a * ct * ca - b * st * sa
+    py = cy + a * ct * sa + b * st * ca
+    nx = b * ct * ca - a * st * sa            # outward normal R [b cos t, a sin t]
+    ny = b * ct * sa + a * st * ca
+    weight = np.sqrt((a * st) ** 2 + (b * ct) ** 2)      # ds/dt: arc-length weighting
+    return px, py, nx, ny, weight
+
+
+def _support(geo: np.ndarray, e: _Edges, n_samples: int = 96) -> tuple[np.ndarray, np.ndarray]:
+    """(support over the visible perimeter, visible fraction of the perimeter) per ellipse."""
+    h, w = e.edges.shape
+    px, py, nx, ny, weight = _perimeter_samples(geo, n_samples)
+    xi = np.rint(px).astype(np.int64)
+    yi = np.rint(py).astype(np.int64)
+    visible = (xi >= 0) & (xi < w) & (yi >= 0) & (yi < h)
+    normal_bin = (np.floor((np.arctan2(ny, nx) % np.pi) * (_N_BINS / np.pi)).astype(np.int64)
+                  % _N_BINS)
+    hit = np.zeros_like(visible)
+    hit[visible] = e.support_maps[normal_bin[visible], yi[visible], xi[visible]]
+    total = weight.sum(axis=1)
+    seen = (weight * visible).sum(axis=1)
+    with np.errstate(invalid='ignore', divide='ignore'):
+        support = np.where(seen > 0, (weight * hit).sum(axis=1) / seen, 0.0)
+    return support, seen / total
+
+
+def _edge_pixels(e: _Edges) -> tuple[np.ndarray, np.ndarray]:
+    """(P, 2) edge pixel coordinates and (P, 2) their image gradients."""
+    ys, xs = np.nonzero(e.edges)
+    pts = np.stack([xs, ys], axis=1).astype(float)
+    grads = np.stack([e.dx[ys, xs], e.dy[ys, xs]], axis=1).astype(float)
+    return pts, grads
+
+
+def _inlier_mask(geo: np.ndarray, pts: np.ndarray, grads: np.ndarray, tol: float
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """(K, P) edge pixels within tol px (Sampson) of each ellipse whose gradient agrees with its
+    normal (|cos| >= 0.85), and (K, P) those distances."""
+    cx, cy, a, b, ang = (geo[:, k:k + 1] for k in range(5))
+    ca, sa = np.cos(ang), np.sin(ang)
+    dxp, dyp = pts[None, :, 0] - cx, pts[None, :, 1] - cy
+    uu = (ca * dxp + sa * dyp) / a
+    vv = (-sa * dxp + ca * dyp) / b
+    # Gradient of the implicit function in pixels, for the Sampson distance and the normal.
+    gx = 2 * (uu * ca / a - vv * sa / b)
+    gy = 2 * (uu * sa / a + vv * ca / b)
+    norm = np.hypot(gx, gy) + 1e-12
+    dist = np.abs(uu * uu + vv * vv - 1.0) / norm
+    gnorm = np.hypot(grads[:, 0], grads[:, 1])[None] + 1e-12
+    cos = np.abs(grads[None, :, 0] * gx + grads[None, :, 1] * gy) / (gnorm * norm)
+    return (dist <= tol) & (cos >= 0.85), dist
+
+
+def _refine_batch(geo: np.ndarray, support: np.ndarray, e: _Edges, tol: float
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Refits each ellipse to all agreeing edge pixels near it; keeps a refit that is at least as
+    well supported. Returns geometry, support, RMS residual (px) and visible fraction."""
+    geo = geo.copy()
+    support = support.copy()
+    if not len(geo):
+        return geo, support, np.zeros(0), np.zeros(0)
+    pts, grads = _edge_pixels(e)
+    h, w = e.edges.shape
+    origin, scale = (w / 2.0, h / 2.0), max(w, h) / 2.0
+    design = _design((pts[:, 0] - origin[0]) / scale, (pts[:, 1] - origin[1]) / scale)
+    mask, _ = _inlier_mask(geo, pts, grads, tol)
+    enough = mask.sum(axis=1) >= 6
+    if enough.any():
+        m = mask[enough].astype(float)
+        scatter = np.matmul((m[:, :, None] * design[None]).transpose(0, 2, 1), design)
+        conic, ok = _fit_scatter(scatter)
+        new_geo, ok_geo = _geometric(conic, origin, scale)
+        ok &= ok_geo & (new_geo[:, 3] > 0.5)
+        new_support = np.zeros(len(new_geo))
+        if ok.any():
+            new_support[ok], _ = _support(new_geo[ok], e)
+        better = ok & (new_support >= support[enough] - 0.02)
+        idx = np.nonzero(enough)[0][better]
+        geo[idx], support[idx] = new_geo[better], new_support[better]
+    mask, dist = _inlier_mask(geo, pts, grads, tol)
+    with np.errstate(invalid='ignore', divide='ignore'):
+        residual = np.sqrt((mask * dist ** 2).sum(axis=1) / mask.sum(axis=1))
+    _, visible = _support(geo, e)
+    return geo, support, residual, visible
+
+
+def _rms_distance(geo_row: np.ndarray, pts: np.ndarray) -> float:
+    """RMS Sampson distance (px) of points to an ellipse."""
+    if len(pts) == 0:
+        return float('nan')
+    cx, cy, a, b, ang = geo_row
+    ca, sa = math.cos(ang), math.sin(ang)
+    dxp, dyp = pts[:, 0] - cx, pts[:, 1] - cy
+    uu = (ca * dxp + sa * dyp) / a
+    vv = (-sa * dxp + ca * dyp) / b
+    gx = 2 * (uu * ca / a - vv * sa / b)
+    gy = 2 * (uu * sa / a + vv * ca / b)
+    dist = np.abs(uu * uu + vv * vv - 1.0) / (np.hypot(gx, gy) + 1e-12)
+    return float(np.sqrt(np.mean(dist ** 2)))
+
+
+# ---------------------------------------------------------------------------------------------
+# Candidate generation + validation shared by both modes
+
+@dataclass
+class _Scored:
+    geo: np.ndarray        # (k, 5) pixels of the working image
+    support: np.ndarray    # (k,) over the visible perimeter
+    visible: np.ndarray    # (k,) visible fraction
+    n_arcs: int
+    n_candidates: int
+
+
+def _candidates(e: _Edges, params: EllipseFitParams, box_mode: bool,
+                min_semi_minor: float) -> _Scored:
+    arcs = _arcs(e, params)
+    n_arcs = len(arcs.quadrant)
+    empty = _Scored(np.zeros((0, 5)), np.zeros(0), np.zeros(0), n_arcs, 0)
+    if n_arcs < 2:
+        return empty
+    tol = 2.0
+    combos = _box_combos(arcs, params, tol) if box_mode else _full_combos(arcs, params, tol)
+    if not len(combos):
+        return empty
+    conic, ok = _fit(arcs, combos)
+    ok &= _arc_residual_ok(arcs, combos, conic, params)
+    conic = conic[ok]
+    n_candidates = len(combos)
+    if not len(conic):
+        return _Scored(np.zeros((0, 5)), np.zeros(0), np.zeros(0), n_arcs, n_candidates)
+    geo, ok = _geometric(conic, arcs.origin, arcs.scale)
+    h, w = e.edges.shape
+    ok &= geo[:, 3] >= min_semi_minor
+    ok &= geo[:, 3] >= params.min_axis_ratio * geo[:, 2]
+    ok &= geo[:, 2] <= 2.0 * max(h, w)
+    geo = geo[ok]
+    support, visible = _support(geo, e)
+    return _Scored(geo, support, visible, n_arcs, n_candidates)
+
+
+def _to_ellipse(row: np.ndarray, scale: float, offset: tuple[float, float]) -> Ellipse:
+    cx, cy, a, b, ang = (float(v) for v in row)
+    return Ellipse(cx / scale + offset[0], cy / scale + offset[1], a / scale, b / scale, ang)
+
+
+def _cluster(geo: np.ndarray, score: np.ndarray) -> np.ndarray:
+    """Indices of the best-scored ellipse of each group of near-duplicates (greedy)."""
+    order = np.argsort(-score, kind='stable')
+    kept: list[int] = []
+    for k in order:
+        cx, cy, a, b, ang = geo[k]
+        duplicate = False
+        for j in kept:
+            cj = geo[j]
+            size = max(b, cj[3])
+            if math.hypot(cx - cj[0], cy - cj[1]) > 0.2 * size:
+                continue
+            if abs(a - cj[2]) > 0.15 * max(a, cj[2]) or abs(b - cj[3]) > 0.15 * max(b, cj[3]):
+                continue
+            # Orientation only matters for clearly elongated ellipses.
+            d_ang = abs((ang - cj[4] + math.pi / 2) % math.pi - math.pi / 2)
+            if min(b / a, cj[3] / cj[2]) < 0.85 and d_ang > 0.2:
+                continue
+            duplicate = True
+            break
+        if not duplicate:
+            kept.append(int(k))
+    return np.array(kept, dtype=int)
+
+
+# ---------------------------------------------------------------------------------------------
+# Public API
+
+def detect_ellipses(image: np.ndarray, params: EllipseFitParams | None = None,
+                    encoding: str | None = None, min_semi_minor: float = 4.0
+                    ) -> list[WheelEllipse]:
+    """All ellipses in a whole image, best supported first (full-image mode)."""
+    params = params or EllipseFitParams()
+    gray = to_gray(image, encoding)
+    if gray.shape[0] < 8 or gray.shape[1] < 8:
+        return []
+    e = _edges(gray, params)
+    scored = _candidates(e, params, box_mode=False, min_semi_minor=min_semi_minor)
+    good = (scored.support >= params.min_support) & (scored.visible >= 0.5)
+    geo, support = scored.geo[good], scored.support[good]
+    # Pre-cluster so that refinement runs once per distinct ellipse.
+    first = _cluster(geo, support)
+    geo, support = geo[first], support[first]
+    geo, support, residual, visible = _refine_batch(geo, support, e, tol=1.5)
+    full_support = support * visible
+    good = (support >= params.min_support) & (geo[:, 3] >= params.min_axis_ratio * geo[:, 2])
+    keep = _cluster(geo[good], full_support[good])
+    idx = np.nonzero(good)[0][keep]
+    return [WheelEllipse(_to_ellipse(geo[k], 1.0, (0.0, 0.0)), float(full_support[k]),
+                         float(residual[k])) for k in idx]
+
+
+def _box_tuple(box) -> tuple[float, float, float, float]:
+    if isinstance(box, WheelDetection):
+        values = (box.x_min, box.y_min, box.x_max, box.y_max)
+    else:
+        values = tuple(box)
+        if len(values) != 4:
+            raise ValueError(f'box must be (x_min, y_min, x_max, y_max), got {box!r}')
+    values = tuple(float(v) for v in values)
+    if not all(math.isfinite(v) for v in values):
+        raise ValueError(f'box {values} has non-finite coordinates')
+    return values
+
+
+def fit_wheel_ellipse_detailed(image: np.ndarray, box, params: EllipseFitParams | None = None,
+                               encoding: str | None = None) -> BoxFit:
+    """The wheel's tyre ellipse in one box, or None with the reason (see module docstring).
+
+    image: mono8 / bgr8 / rgb8 array, or a gray image prepared once per frame by to_gray.
+    box: WheelDetection or (x_min, y_min, x_max, y_max) in pixels; it may extend past the image.
+    Raises ValueError for a malformed image or box (wrong shape, non-finite, x_max < x_min).
+    """
+    params = params or EllipseFitParams()
+    gray = to_gray(image, encoding)
+    x_min, y_min, x_max, y_max = _box_tuple(box)
+    if x_max < x_min or y_max < y_min:
+        raise ValueError(f'box ({x_min}, {y_min}, {x_max}, {y_max}) has x_max < x_min or '
+                         f'y_max < y_min')
+    bw, bh = x_max - x_min, y_max - y_min
+    if bw < 2 or bh < 2:
+        return BoxFit(None, f'box {bw:.1f} x {bh:.1f} px is too small to hold a wheel')
+    h, w = gray.shape
+    mx, my = params.box_margin * bw, params.box_margin * bh
+    cx0, cy0 = max(0, int(math.floor(x_min - mx))), max(0, int(math.floor(y_min - my)))
+    cx1, cy1 = min(w, int(math.ceil(x_max + mx))), min(h, int(math.ceil(y_max + my)))
+    if cx1 - cx0 < 4 or cy1 - cy0 < 4:
+        return BoxFit(None, 'box is outside the image (or leaves < 4 px of it)')
+    crop = gray[cy0:cy1, cx0:cx1]
+    # Resize so the box's longer side is about work_size px; never make the crop absurdly large.
+    scale = params.work_size / max(bw, bh)
+    scale = min(scale, 2048.0 / max(crop.shape))
+    if abs(scale - 1.0) > 1e-3:
+        interp = cv2.INTER_AREA if scale < 1.0 else cv2.INTER_LINEAR
+        crop = cv2.resize(crop, (max(4, round(crop.shape[1] * scale)),
+                                 max(4, round(crop.shape[0] * scale))), interpolation=interp)
+    sx = crop.shape[1] / (cx1 - cx0)
+    sy = crop.shape[0] / (cy1 - cy0)
+    scale = 0.5 * (sx + sy)
+    e = _edges(crop, params)
+    min_minor = max(2.0, 0.5 * params.min_axis_ratio * params.work_size)
+    scored = _candidates(e, params, box_mode=True, min_semi_minor=min_minor)
+    if not len(scored.geo):
+        return BoxFit(None, f'no ellipse candidates from {scored.n_arcs} arcs', scored.n_arcs,
+                      scored.n_candidates)
+    # Box prior: the ellipse's bounding box should overlap the detection box.
+    box_work = np.array([(x_min - cx0) * sx, (y_min - cy0) * sy,
+                         (x_max - cx0) * sx, (y_max - cy0) * sy])
+    iou = _bbox_iou(scored.geo, box_work)
+    usable = (scored.visible >= 0.5) & (iou >= 0.3) & (scored.support >= 0.8 * params.min_support)
+    if not usable.any():
+        return BoxFit(None, f'no candidate fits the box (best support '
+                      f'{scored.support.max():.2f})', scored.n_arcs, scored.n_candidates)
+    geo, support, iou = scored.geo[usable], scored.support[usable], iou[usable]
+    top = np.argsort(-(support * (0.5 + 0.5 * iou)), kind='stable')[:12]
+    geo, support, iou = geo[top], support[top], iou[top]
+    geo, support, residual, visible = _refine_batch(geo, support, e, tol=1.5)
+    iou = _bbox_iou(geo, box_work)
+    score = support * (0.5 + 0.5 * iou)
+    good = (support >= params.min_support) & (visible >= 0.5) & (iou >= 0.3)
+    if not good.any():
+        return BoxFit(None, f'best support {support.max():.2f} < min_support '
+                      f'{params.min_support:.2f}', scored.n_arcs, scored.n_candidates)
+    best = int(np.argmax(np.where(good, score, -1.0)))
+    # Tyre vs rim: prefer the largest well-supported ellipse concentric with the best one.
+    bcx, bcy, ba, bb, _ = geo[best]
+    concentric = (good & (np.hypot(geo[:, 0] - bcx, geo[:, 1] - bcy) <= 0.25 * bb + 1.0)
+                  & (support >= 0.75 * support[best]) & (geo[:, 2] >= ba)
+                  & (geo[:, 2] <= 1.6 * ba))
+    area = geo[:, 2] * geo[:, 3]
+    chosen = int(np.argmax(np.where(concentric, area, -1.0))) if concentric.any() else best
+    ellipse = _to_ellipse(geo[chosen], scale, (cx0, cy0))
+    wheel = box.wheel if isinstance(box, WheelDetection) else 0
+    result = WheelEllipse(ellipse, float(support[chosen] * visible[chosen]),
+                          float(residual[chosen] / scale), wheel=wheel)
+    return BoxFit(result, '', scored.n_arcs, scored.n_candidates)
+
+
+def fit_wheel_ellipse(image: np.ndarray, box, params: EllipseFitParams | None = None,
+                      encoding: str | None = None) -> WheelEllipse | None:
+    """The tyre's outer ellipse in a wheel box, or None when no candidate is good enough."""
+    return fit_wheel_ellipse_detailed(image, box, params, encoding).ellipse
+
+
+def fit_wheel_ellipses(image: np.ndarray, boxes: Sequence, params: EllipseFitParams | None = None,
+                       encoding: str | None = None) -> list[WheelEllipse]:
+    """One ellipse per box where a good one exists; detection_index says which box."""
+    gray = to_gray(image, encoding)
+    out = []
+    for index, box in enumerate(boxes):
+        fitted = fit_wheel_ellipse(gray, box, params)
+        if fitted is not None:
+            fitted.detection_index = index
+            out.append(fitted)
+    return out
+
+
+def _bbox_iou(geo: np.ndarray, box: np.ndarray) -> np.ndarray:
+    cx, cy, a, b, ang = (geo[:, k] for k in range(5))
+    c, s = np.cos(ang), np.sin(ang)
+    hw = np.sqrt((a * c) ** 2 + (b * s) ** 2)
+    hh = np.sqrt((a * s) ** 2 + (b * c) ** 2)
+    ix = np.clip(np.minimum(cx + hw, box[2]) - np.maximum(cx - hw, box[0]), 0, None)
+    iy = np.clip(np.minimum(cy + hh, box[3]) - np.maximum(cy - hh, box[1]), 0, None)
+    inter = ix * iy
+    union = 4 * hw * hh + (box[2] - box[0]) * (box[3] - box[1]) - inter
+    return inter / np.maximum(union, 1e-9)
