@@ -16,6 +16,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     'play': ('cyclist_state_ros.commands.play', 'publish a bag with its original timing'),
     'echo': ('cyclist_state_ros.commands.echo', 'show collision warnings as a driver display'),
     'evaluate': ('cyclist_state_ros.commands.evaluate', 'evaluate a stage or the whole graph'),
+    'train': ('cyclist_state_ros.commands.train', 'train the wheel detector (synthetic + VIA data)'),
 }
 
 

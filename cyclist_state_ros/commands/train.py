@@ -1,0 +1,87 @@
+"""`cyclist-state train`: train the wheel detector on synthetic sequences and/or VIA-labelled images.
+
+Writes {out}/wheel_detector.pt + wheel_detector.json (load with the node's `weights` parameter or
+copy both into cyclist_state_ros/models/ to ship them) and {out}/checkpoint.pt for --resume.
+Ctrl-C stops cleanly: the checkpoint and the model trained so far are written first.
+"""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def _positive_int(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f'must be >= 1, got {value}')
+    return value
+
+
+def _crop(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split('x'))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'crop must look like 384x192, got {text!r}') from None
+    if w % 32 or h % 32 or w < 64 or h < 64:
+        raise argparse.ArgumentTypeError(f'crop sides must be multiples of 32 and >= 64, got {text}')
+    return w, h
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument('--data', nargs='+', required=True, type=Path, metavar='ROOT',
+                        help='synthetic roots (groundtruth/), TDCB roots with via/*/'
+                             'via_region_data.json, VIA files or folders holding one')
+    parser.add_argument('--out', required=True, type=Path, metavar='DIR',
+                        help='output folder for weights, config JSON and checkpoint')
+    parser.add_argument('--steps', type=_positive_int, default=6000,
+                        help='optimisation steps in total (a resumed run continues to this count)')
+    parser.add_argument('--batch', type=_positive_int, default=16, help='crops per step')
+    parser.add_argument('--crop', type=_crop, default=(384, 192), metavar='WxH',
+                        help='training crop size in model-input pixels')
+    parser.add_argument('--lr', type=float, default=3e-3, help='peak learning rate (AdamW)')
+    parser.add_argument('--seed', type=int, default=0)
+    parser.add_argument('--val-fraction', type=float, default=0.1,
+                        help='fraction of sequences (real images: of images) held out')
+    parser.add_argument('--threads', type=_positive_int, default=1,
+                        help='torch CPU threads (1 leaves the machine usable for others)')
+    parser.add_argument('--checkpoint-every', type=_positive_int, default=500, metavar='STEPS')
+    parser.add_argument('--resume', type=Path, metavar='CKPT',
+                        help='continue from a checkpoint.pt written by an earlier run')
+    parser.add_argument('--no-progress', action='store_true', help='no progress bar')
+
+
+def run(args: argparse.Namespace) -> int:
+    import json
+    import sys
+
+    from cyclist_state_ros.training.wheel_data import (AugmentSettings, read_training_source,
+                                                       split_by_group)
+    from cyclist_state_ros.training.wheel_trainer import TrainRun, TrainSettings, run_training
+
+    images = []
+    for source in args.data:
+        images += read_training_source(source)
+    train_images, val_images = split_by_group(images, args.val_fraction, args.seed)
+    if not train_images:
+        raise ValueError(f'--val-fraction {args.val_fraction} leaves no training images')
+    settings = TrainSettings(steps=args.steps, batch=args.batch, lr=args.lr, seed=args.seed,
+                             threads=args.threads, checkpoint_every=args.checkpoint_every,
+                             augment=AugmentSettings(crop_width=args.crop[0],
+                                                     crop_height=args.crop[1]))
+    n_wheels = sum(im.n_wheels for im in images)
+    print(f'training on {len(train_images)} images, validating on {len(val_images)} '
+          f'({n_wheels} labelled wheels in all); output {args.out}', file=sys.stderr)
+    run_ = TrainRun(train_images=train_images, val_images=val_images,
+                    sources=[str(p) for p in args.data], out_dir=args.out, settings=settings,
+                    resume=args.resume, command=' '.join(['cyclist-state'] + sys.argv[1:]),
+                    val_fraction=args.val_fraction)
+    try:
+        record = run_training(run_, progress=not args.no_progress)
+    except KeyboardInterrupt:
+        print(f'interrupted: checkpoint and partial model written to {args.out}; continue with '
+              f'--resume {args.out / "checkpoint.pt"}', file=sys.stderr)
+        return 130
+    summary = {'weights': str(args.out / 'wheel_detector.pt'), 'steps': record['steps_done'],
+               'train_time_s': record['train_time_s'], 'validation': record['validation']}
+    print(json.dumps(summary, indent=2))
+    return 0

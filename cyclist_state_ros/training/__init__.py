@@ -1,0 +1,1 @@
+"""Training of the wheel detector: data readers, augmentation, target encoding, loss, trainer."""
