@@ -1,0 +1,223 @@
+"""Path prediction, time to collision, collision probability and warning levels with hysteresis.
+
+Both vehicles move over the horizon: the ego at its current speed and yaw rate (a circular arc),
+each cyclist by its filter's motion hypotheses (particles, or samples of the Kalman/UKF Gaussian)
+plus a manoeuvre spread (random constant acceleration and turn rate per hypothesis) that the
+filter's current uncertainty does not contain. A hypothesis collides at the first time its point
+lies inside the ego footprint grown by the margin, in the ego's frame at that time. The probability
+is the fraction of hypotheses that collide within the horizon; TTC is the mean path's collision time
+when the mean path collides, else the median among colliding hypotheses (+inf when none).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+
+import numpy as np
+
+from cyclist_state_ros.core.ego import EgoVehicle
+from cyclist_state_ros.core.tracking import MotionSamples, Track, ct_propagate
+from cyclist_state_ros.core.types import (CollisionWarning, LEVEL_CAUTION, LEVEL_CRITICAL,
+                                          LEVEL_NONE, LEVEL_WARNING)
+
+
+@dataclass(frozen=True)
+class CollisionParams:
+    """Prediction and warning thresholds (ranges are what the node accepts)."""
+
+    horizon_s: float = 3.0            # prediction horizon, s. 0.5-10.
+    path_dt: float = 0.1              # time step of the predicted paths, s. 0.02-1.
+    margin_m: float = 0.3             # footprint growth (cyclist's own size, safety), m. 0-3.
+    n_samples: int = 200              # motion hypotheses per cyclist. 10-10000.
+    maneuver_accel_sigma: float = 0.3   # per-hypothesis constant acceleration std, m/s^2. 0-5.
+    maneuver_turn_sigma: float = 0.05   # per-hypothesis extra turn rate std, rad/s. 0-1.
+    ttc_critical_s: float = 1.2       # CRITICAL: TTC at most this ... 0-10.
+    p_critical: float = 0.5           # ... and probability at least this. 0-1.
+    ttc_warning_s: float = 2.6        # WARNING. 0-10.
+    p_warning: float = 0.4            # 0-1.
+    ttc_caution_s: float = 3.0        # CAUTION (<= horizon). 0-10.
+    p_caution: float = 0.15           # 0-1.
+    raise_frames: int = 2             # consecutive frames a higher level must hold to be shown. 1-20.
+    hold_s: float = 0.5               # a shown level lasts at least this long, s. 0-5.
+    p_hysteresis: float = 0.1         # a shown level stays while p >= threshold - this. 0-0.5.
+    ttc_hysteresis_s: float = 0.3     # ... and TTC <= threshold + this, s. 0-3.
+    seed: int = 0                     # random seed of the hypotheses
+
+    def __post_init__(self) -> None:
+        if not 0 < self.path_dt <= self.horizon_s:
+            raise ValueError(f'need 0 < path_dt <= horizon_s, got {self.path_dt}, {self.horizon_s}')
+        for name in ('p_critical', 'p_warning', 'p_caution'):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ValueError(f'{name} must be in [0, 1], got {getattr(self, name)}')
+        if self.n_samples < 1 or self.raise_frames < 1:
+            raise ValueError('n_samples and raise_frames must be >= 1')
+
+    @property
+    def times(self) -> np.ndarray:
+        n = int(round(self.horizon_s / self.path_dt))
+        return np.arange(n + 1) * self.path_dt
+
+
+def ego_poses(speed: float, yaw_rate: float, times: np.ndarray) -> np.ndarray:
+    """(T, 3) ego x, y, yaw at times, in the current base_link (constant speed and yaw rate)."""
+    xy, yaw = ct_propagate(np.zeros((len(times), 2)), np.zeros(len(times)),
+                           np.full(len(times), speed), np.full(len(times), yaw_rate), times)
+    return np.column_stack([xy, yaw])
+
+
+def predict_paths(motion: MotionSamples, times: np.ndarray, accel: np.ndarray | None = None,
+                  extra_omega: np.ndarray | None = None) -> np.ndarray:
+    """(n, T, 2) positions of n motion hypotheses at times (constant accel, coordinated turn)."""
+    n = len(motion.speed)
+    accel = np.zeros(n) if accel is None else accel
+    omega = motion.omega + (0.0 if extra_omega is None else extra_omega)
+    t = times[None, :]
+    # Speed changes by accel until it would reverse; stopping cyclists stay stopped.
+    speed0 = motion.speed[:, None]
+    a = accel[:, None]
+    t_stop = np.where(a < 0, speed0 / np.maximum(-a, 1e-9), np.inf)
+    te = np.minimum(t, t_stop)
+    distance = speed0 * te + 0.5 * a * te ** 2
+    # Turning over arc length: heading(t) = h0 + omega t; use the mean speed for the arc.
+    mean_speed = np.where(t > 0, distance / np.maximum(t, 1e-9), speed0)
+    xy, _ = ct_propagate(motion.xy[:, None, :], motion.heading[:, None], mean_speed,
+                         omega[:, None], t)
+    return xy
+
+
+def _to_ego_frames(paths: np.ndarray, poses: np.ndarray) -> np.ndarray:
+    """(n, T, 2) current-frame points -> each time's ego frame."""
+    c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
+    dx = paths[..., 0] - poses[:, 0]
+    dy = paths[..., 1] - poses[:, 1]
+    return np.stack([c * dx + s * dy, -s * dx + c * dy], axis=-1)
+
+
+def first_inside(paths: np.ndarray, poses: np.ndarray, times: np.ndarray, ego: EgoVehicle,
+                 margin: float) -> np.ndarray:
+    """(n,) first time each path is inside the (grown) footprint; +inf when never."""
+    inside = ego.contains(_to_ego_frames(paths, poses), margin)
+    hit = inside.any(axis=1)
+    first = np.argmax(inside, axis=1)
+    return np.where(hit, times[first], np.inf)
+
+
+@dataclass
+class Prediction:
+    """One cyclist's raw (pre-hysteresis) collision assessment."""
+
+    probability: float
+    time_to_collision: float
+    distance: float
+    path: np.ndarray
+
+
+def assess(track: Track, ego: EgoVehicle, ego_speed: float, ego_yaw_rate: float,
+           params: CollisionParams, rng: np.random.Generator) -> Prediction:
+    times = params.times
+    poses = ego_poses(ego_speed, ego_yaw_rate, times)
+    mean_path = predict_paths(track.filter.mean_motion(), times)
+    samples = track.filter.samples(params.n_samples, rng)
+    accel = rng.normal(0.0, params.maneuver_accel_sigma, params.n_samples)
+    turn = rng.normal(0.0, params.maneuver_turn_sigma, params.n_samples)
+    sample_paths = predict_paths(samples, times, accel, turn)
+    ttc_samples = first_inside(sample_paths, poses, times, ego, params.margin_m)
+    colliding = np.isfinite(ttc_samples)
+    probability = float(colliding.mean())
+    ttc_mean = float(first_inside(mean_path, poses, times, ego, params.margin_m)[0])
+    if math.isfinite(ttc_mean):
+        ttc = ttc_mean
+    elif colliding.any():
+        ttc = float(np.median(ttc_samples[colliding]))
+    else:
+        ttc = math.inf
+    distance = float(ego.distance(mean_path[0, 0]))
+    return Prediction(probability=probability, time_to_collision=ttc, distance=distance,
+                      path=mean_path[0])
+
+
+def raw_level(probability: float, ttc: float, params: CollisionParams, p_slack: float = 0.0,
+              ttc_slack: float = 0.0) -> int:
+    """Level from thresholds; the slacks relax them (used to keep a shown level: hysteresis)."""
+    if ttc <= params.ttc_critical_s + ttc_slack and probability >= params.p_critical - p_slack:
+        return LEVEL_CRITICAL
+    if ttc <= params.ttc_warning_s + ttc_slack and probability >= params.p_warning - p_slack:
+        return LEVEL_WARNING
+    if ttc <= params.ttc_caution_s + ttc_slack and probability >= params.p_caution - p_slack:
+        return LEVEL_CAUTION
+    return LEVEL_NONE
+
+
+@dataclass
+class _LevelState:
+    shown: int = LEVEL_NONE
+    shown_since: float = -math.inf
+    support_time: float = -math.inf
+    pending: int = LEVEL_NONE
+    pending_count: int = 0
+
+
+class WarningHysteresis:
+    """Per-cyclist shown levels: raise after raise_frames frames, lower after hold_s without support.
+
+    A higher level is shown once its raw condition held raise_frames frames in a row (the lowest
+    level reached in that run). A shown level is kept while the relaxed condition (thresholds
+    loosened by p_hysteresis and ttc_hysteresis_s) supports it, and for hold_s after that.
+    """
+
+    def __init__(self, params: CollisionParams) -> None:
+        self.params = params
+        self.states: dict[str, _LevelState] = {}
+
+    def update(self, cyclist_id: str, time: float, probability: float, ttc: float) -> int:
+        p = self.params
+        st = self.states.setdefault(cyclist_id, _LevelState())
+        raw = raw_level(probability, ttc, p)
+        if raw > st.shown:
+            st.pending_count += 1
+            st.pending = raw if st.pending_count == 1 else min(st.pending, raw)
+            if st.pending_count >= p.raise_frames:
+                st.shown, st.shown_since, st.support_time = st.pending, time, time
+                st.pending_count = 0
+        else:
+            st.pending_count = 0
+        relaxed = raw_level(probability, ttc, p, p.p_hysteresis, p.ttc_hysteresis_s)
+        if relaxed >= st.shown:
+            st.support_time = time
+        elif time - max(st.support_time, st.shown_since) >= p.hold_s:
+            st.shown = max(relaxed, raw)
+            st.shown_since = st.support_time = time
+        return st.shown
+
+    def forget_except(self, alive: set[str]) -> None:
+        for key in [k for k in self.states if k not in alive]:
+            del self.states[key]
+
+
+class CollisionPredictor:
+    """Warnings for the tracker's confirmed tracks, with per-cyclist hysteresis."""
+
+    def __init__(self, ego: EgoVehicle = EgoVehicle(),
+                 params: CollisionParams = CollisionParams()) -> None:
+        self.ego = ego
+        self.params = params
+        self.rng = np.random.default_rng(params.seed)
+        self.hysteresis = WarningHysteresis(params)
+
+    def reset(self) -> None:
+        self.hysteresis = WarningHysteresis(self.params)
+
+    def warnings(self, time: float, tracks: list[Track], ego_speed: float,
+                 ego_yaw_rate: float) -> list[CollisionWarning]:
+        out = []
+        for track in tracks:
+            pred = assess(track, self.ego, ego_speed, ego_yaw_rate, self.params, self.rng)
+            level = self.hysteresis.update(track.id, time, pred.probability,
+                                           pred.time_to_collision)
+            out.append(CollisionWarning(cyclist_id=track.id, level=level,
+                                        probability=pred.probability,
+                                        time_to_collision=pred.time_to_collision,
+                                        distance=pred.distance, predicted_path=pred.path,
+                                        path_dt=self.params.path_dt))
+        self.hysteresis.forget_except({t.id for t in tracks})
+        return out

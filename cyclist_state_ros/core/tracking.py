@@ -1,0 +1,685 @@
+"""Cyclist tracking in the current base_link: Kalman (constant velocity), UKF (coordinated turn)
+and particle filters behind one interface, ego-motion compensation, and the multi-cyclist tracker.
+
+Each frame: move every track into the new base_link by the ego's motion since the last frame
+(odometry speed and yaw rate; a configured speed without odometry), predict, associate the frame's
+cyclist measurements (Mahalanobis gate + Hungarian), update, and run the tracks' M-of-N life.
+Velocities are over ground (ego motion removed), expressed in base_link axes.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import math
+from typing import Protocol
+
+import numpy as np
+from filterpy.kalman import KalmanFilter, MerweScaledSigmaPoints, UnscentedKalmanFilter
+from filterpy.monte_carlo import systematic_resample
+
+from cyclist_state_ros.core.camera import CameraModel
+from cyclist_state_ros.core.cyclist_association import (CONFIRMED, CyclistMeasurement,
+                                                        PairingParams, TrackLife, TrackLifeParams,
+                                                        associate, pair_wheels)
+from cyclist_state_ros.core.types import CyclistState, Ellipse, WHEEL_FRONT, WHEEL_UNKNOWN
+from cyclist_state_ros.core.wheel_geometry import (WheelGeometryParams, wheels_on_ground,
+                                                   wrap_angle)
+
+FILTERS = ('kalman', 'kalman_ct', 'particle')
+
+
+@dataclass(frozen=True)
+class FilterParams:
+    """Motion models and filter settings (ranges are what the node accepts)."""
+
+    filter: str = 'kalman'            # one of FILTERS
+    accel_sigma: float = 1.0          # white acceleration noise, m/s^2 / sqrt(s). 0.01-10.
+    turn_accel_sigma: float = 0.3     # CT: white turn-rate noise, rad/s^2 / sqrt(s). 0.001-5.
+    init_speed_sigma: float = 3.0     # prior std of a new track's speed, m/s. 0.1-20.
+    max_speed: float = 12.0           # particle prior on speed is U(0, max_speed / 2), m/s. 1-40.
+    n_particles: int = 400            # particle filter size. 50-20000.
+    ct_switch_updates: int = 4        # CT starts after this many CV updates (heading known). 2-50.
+    heading_update: bool = True       # use the geometric heading (resolved by motion) as a measurement
+    min_speed_for_heading: float = 1.0  # below it, the heading is the geometric one, m/s. 0-5.
+    half_wheelbase: float = 0.525     # single wheel -> cyclist centre offset, m. 0.2-1.
+    seed: int = 0                     # particle filter random seed
+
+    def __post_init__(self) -> None:
+        if self.filter not in FILTERS:
+            raise ValueError(f'filter must be one of {FILTERS}, got {self.filter!r}')
+        if self.n_particles < 10:
+            raise ValueError(f'n_particles must be >= 10, got {self.n_particles}')
+
+
+def ego_displacement(speed: float, yaw_rate: float, dt: float) -> tuple[float, float, float]:
+    """Ego pose change (dx, dy, dyaw) over dt, in the old base_link, at constant speed and yaw rate."""
+    dyaw = yaw_rate * dt
+    if abs(yaw_rate) < 1e-6:
+        return speed * dt, 0.0, dyaw
+    return speed / yaw_rate * math.sin(dyaw), speed / yaw_rate * (1.0 - math.cos(dyaw)), dyaw
+
+
+def _rot(angle: float) -> np.ndarray:
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[c, -s], [s, c]])
+
+
+def ct_propagate(xy: np.ndarray, heading: np.ndarray, speed: np.ndarray, omega: np.ndarray,
+                 dt: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
+    """Coordinated turn: positions (n, 2) and headings (n,) after dt (scalar or broadcastable)."""
+    new_heading = heading + omega * dt
+    small = np.abs(omega) < 1e-4
+    w = np.where(small, 1.0, omega)
+    dx = np.where(small, speed * dt * np.cos(heading + 0.5 * omega * dt),
+                  speed / w * (np.sin(new_heading) - np.sin(heading)))
+    dy = np.where(small, speed * dt * np.sin(heading + 0.5 * omega * dt),
+                  speed / w * (np.cos(heading) - np.cos(new_heading)))
+    return np.stack([xy[..., 0] + dx, xy[..., 1] + dy], axis=-1), new_heading
+
+
+@dataclass
+class MotionSamples:
+    """Cyclist motion hypotheses for prediction: (n, 2) positions, (n,) heading, speed, turn rate."""
+
+    xy: np.ndarray
+    heading: np.ndarray
+    speed: np.ndarray
+    omega: np.ndarray
+
+
+class CyclistFilter(Protocol):
+    """What the tracker and the collision predictor need from a filter."""
+
+    def predict(self, dt: float) -> None: ...
+    def apply_ego_motion(self, dx: float, dy: float, dyaw: float) -> None: ...
+    def innovation(self, meas: CyclistMeasurement) -> tuple[np.ndarray, np.ndarray]: ...
+    def update(self, meas: CyclistMeasurement) -> None: ...
+    def mean_cov(self) -> tuple[np.ndarray, np.ndarray]: ...  # (x, y, vx, vy), 4x4
+    def heading(self) -> float: ...
+    def mean_motion(self) -> MotionSamples: ...
+    def samples(self, n: int, rng: np.random.Generator) -> MotionSamples: ...
+
+
+def _heading_options(meas: CyclistMeasurement) -> tuple[np.ndarray, float]:
+    """The headings a measurement allows and their std (empty when it has no heading cue)."""
+    if math.isfinite(meas.heading):
+        h = meas.heading
+        opts = np.array([h, h + math.pi]) if meas.heading_mod_pi else np.array([h])
+        return wrap_angle(opts), max(meas.heading_sigma, 0.02)
+    if len(meas.candidates) and math.isfinite(meas.candidate_sigma):
+        return meas.candidates, max(meas.candidate_sigma, 0.02)
+    return np.zeros(0), math.inf
+
+
+def resolve_heading(meas: CyclistMeasurement, reference: float,
+                    reference_sigma: float = 0.0) -> tuple[float, float] | None:
+    """The measured heading that the reference (direction of motion) picks, or None.
+
+    With a reference_sigma the pick must be unambiguous: the closest option within a 3-sigma gate
+    and every other option outside it; otherwise motion cannot yet tell the options apart.
+    """
+    opts, sigma = _heading_options(meas)
+    if not len(opts):
+        return None
+    diff = np.abs(wrap_angle(opts - reference))
+    order = np.argsort(diff)
+    if reference_sigma > 0:
+        gate = 3.0 * math.hypot(sigma, reference_sigma)
+        if diff[order[0]] > gate or (len(opts) > 1 and diff[order[1]] < gate):
+            return None
+    return float(opts[order[0]]), sigma
+
+
+def centre_measurement(meas: CyclistMeasurement, heading: float, heading_sigma: float,
+                       half_wheelbase: float) -> tuple[np.ndarray, np.ndarray]:
+    """The cyclist-centre measurement: a labelled single wheel moved half a wheelbase along the
+    track's heading once that heading is known; otherwise the measurement as it is."""
+    if (meas.n_wheels != 1 or meas.single_wheel_label == WHEEL_UNKNOWN
+            or meas.single_wheel_cov is None or not heading_sigma < 0.5):
+        return meas.xy, meas.cov
+    u = np.array([math.cos(heading), math.sin(heading)])
+    n = np.array([-u[1], u[0]])
+    sign = -1.0 if meas.single_wheel_label == WHEEL_FRONT else 1.0
+    xy = meas.xy + sign * half_wheelbase * u
+    cov = (meas.single_wheel_cov + 0.1 ** 2 * np.outer(u, u)
+           + (half_wheelbase * heading_sigma) ** 2 * np.outer(n, n))
+    return xy, cov
+
+
+class ConstantVelocityKalman:
+    """Linear Kalman filter over (x, y, vx, vy) with white-acceleration noise (filterpy)."""
+
+    def __init__(self, meas: CyclistMeasurement, params: FilterParams) -> None:
+        self.params = params
+        kf = KalmanFilter(dim_x=4, dim_z=2)
+        kf.x = np.array([meas.xy[0], meas.xy[1], 0.0, 0.0])
+        kf.P = np.zeros((4, 4))
+        kf.P[:2, :2] = meas.cov
+        kf.P[2:, 2:] = np.eye(2) * params.init_speed_sigma ** 2
+        kf.H = np.hstack([np.eye(2), np.zeros((2, 2))])
+        self.kf = kf
+        self.last_heading = meas.heading if math.isfinite(meas.heading) else math.nan
+        self.updates = 1
+
+    def predict(self, dt: float) -> None:
+        f = np.eye(4)
+        f[0, 2] = f[1, 3] = dt
+        q = self.params.accel_sigma ** 2
+        # Discrete white-noise acceleration per axis: [[dt^3/3, dt^2/2], [dt^2/2, dt]] q.
+        qb = q * np.array([[dt ** 3 / 3, dt ** 2 / 2], [dt ** 2 / 2, dt]])
+        qm = np.zeros((4, 4))
+        qm[np.ix_([0, 2], [0, 2])] = qb
+        qm[np.ix_([1, 3], [1, 3])] = qb
+        self.kf.predict(F=f, Q=qm)
+
+    def apply_ego_motion(self, dx: float, dy: float, dyaw: float) -> None:
+        r = _rot(-dyaw)
+        a = np.zeros((4, 4))
+        a[:2, :2] = a[2:, 2:] = r
+        x = self.kf.x.copy()
+        x[:2] -= (dx, dy)
+        self.kf.x = a @ x
+        self.kf.P = a @ self.kf.P @ a.T
+        if math.isfinite(self.last_heading):
+            self.last_heading = float(wrap_angle(self.last_heading - dyaw))
+
+    def _centre(self, meas: CyclistMeasurement) -> tuple[np.ndarray, np.ndarray]:
+        return centre_measurement(meas, self.heading(), self.heading_sigma(),
+                                  self.params.half_wheelbase)
+
+    def innovation(self, meas: CyclistMeasurement) -> tuple[np.ndarray, np.ndarray]:
+        xy, cov = self._centre(meas)
+        return xy - self.kf.x[:2], self.kf.P[:2, :2] + cov
+
+    def update(self, meas: CyclistMeasurement) -> None:
+        xy, cov = self._centre(meas)
+        self.kf.update(xy, R=cov)
+        self.updates += 1
+        vx, vy = self.kf.x[2:]
+        speed = math.hypot(vx, vy)
+        motion_heading = math.atan2(vy, vx)
+        moving = speed > self.params.min_speed_for_heading
+        if not moving:
+            # Standing still: keep the geometric heading nearest to the last one.
+            ref = self.last_heading if math.isfinite(self.last_heading) else 0.0
+            resolved = resolve_heading(meas, ref)
+            if resolved is not None:
+                self.last_heading = resolved[0]
+            return
+        resolved = resolve_heading(meas, motion_heading, self._motion_heading_sigma())
+        if resolved is None:
+            self.last_heading = motion_heading
+            return
+        self.last_heading = resolved[0]
+        if not self.params.heading_update:
+            return
+        # EKF-style update of the velocity direction, linearised at the current velocity.
+        h = np.array([[0.0, 0.0, -vy / speed ** 2, vx / speed ** 2]])
+        innovation = float(wrap_angle(resolved[0] - motion_heading))
+        self.kf.update(np.array([h[0] @ self.kf.x + innovation]), R=np.array([[resolved[1] ** 2]]),
+                       H=h)
+
+    def _motion_heading_sigma(self) -> float:
+        vx, vy = self.kf.x[2:]
+        s2 = max(vx * vx + vy * vy, 1e-6)
+        j = np.array([-vy / s2, vx / s2])
+        return float(math.sqrt(max(j @ self.kf.P[2:, 2:] @ j, 0.0)))
+
+    def heading_sigma(self) -> float:
+        vx, vy = self.kf.x[2:]
+        if math.hypot(vx, vy) > self.params.min_speed_for_heading:
+            return min(self._motion_heading_sigma(), math.pi)
+        return math.pi
+
+    def mean_cov(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.kf.x.copy(), self.kf.P.copy()
+
+    def heading(self) -> float:
+        vx, vy = self.kf.x[2:]
+        if math.hypot(vx, vy) > self.params.min_speed_for_heading or not math.isfinite(
+                self.last_heading):
+            return math.atan2(vy, vx)
+        return self.last_heading
+
+    def mean_motion(self) -> MotionSamples:
+        x = self.kf.x
+        return MotionSamples(x[None, :2].copy(), np.array([math.atan2(x[3], x[2])]),
+                             np.array([math.hypot(x[2], x[3])]), np.zeros(1))
+
+    def samples(self, n: int, rng: np.random.Generator) -> MotionSamples:
+        s = rng.multivariate_normal(self.kf.x, self.kf.P, size=n, method='cholesky')
+        return MotionSamples(s[:, :2], np.arctan2(s[:, 3], s[:, 2]), np.hypot(s[:, 2], s[:, 3]),
+                             np.zeros(n))
+
+
+def _ct_fx(x: np.ndarray, dt: float) -> np.ndarray:
+    xy, h = ct_propagate(x[None, :2], x[2:3], x[3:4], x[4:5], dt)
+    return np.array([xy[0, 0], xy[0, 1], h[0], x[3], x[4]])
+
+
+def _ct_residual_x(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    d = a - b
+    d[2] = wrap_angle(d[2])
+    return d
+
+
+def _ct_mean_x(sigmas: np.ndarray, wm: np.ndarray) -> np.ndarray:
+    x = wm @ sigmas
+    x[2] = math.atan2(float(wm @ np.sin(sigmas[:, 2])), float(wm @ np.cos(sigmas[:, 2])))
+    return x
+
+
+def _residual_z_heading(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    d = np.asarray(a, dtype=float) - b
+    if len(d) > 2:
+        d[2] = wrap_angle(d[2])
+    return d
+
+
+def _mean_z(sigmas: np.ndarray, wm: np.ndarray) -> np.ndarray:
+    z = wm @ sigmas
+    if sigmas.shape[1] > 2:
+        z[2] = math.atan2(float(wm @ np.sin(sigmas[:, 2])), float(wm @ np.cos(sigmas[:, 2])))
+    return z
+
+
+class CoordinatedTurnUnscented:
+    """UKF over (x, y, heading, speed, turn rate), started from a CV Kalman once it has a velocity.
+
+    The coordinated-turn model cannot be initialised without a heading, so the first
+    ct_switch_updates updates run the constant-velocity filter; its state then seeds the UKF.
+    """
+
+    def __init__(self, meas: CyclistMeasurement, params: FilterParams) -> None:
+        self.params = params
+        self.cv: ConstantVelocityKalman | None = ConstantVelocityKalman(meas, params)
+        self.ukf: UnscentedKalmanFilter | None = None
+
+    def _switch(self) -> None:
+        x4, p4 = self.cv.mean_cov()
+        vx, vy = x4[2:]
+        speed = math.hypot(vx, vy)
+        heading = self.cv.heading()
+        # Jacobian of (heading, speed) w.r.t. (vx, vy) at the current velocity.
+        s2 = max(speed, 0.3)
+        j = np.zeros((5, 4))
+        j[0, 0] = j[1, 1] = 1.0
+        j[2, 2:] = (-vy / s2 ** 2, vx / s2 ** 2)
+        j[3, 2:] = (vx / s2, vy / s2)
+        p5 = j @ p4 @ j.T
+        p5[2, 2] = min(p5[2, 2] + 0.05 ** 2, math.pi ** 2)
+        p5[4, 4] = 0.2 ** 2
+        points = MerweScaledSigmaPoints(5, alpha=0.3, beta=2.0, kappa=0.0,
+                                        subtract=_ct_residual_x)
+        ukf = UnscentedKalmanFilter(dim_x=5, dim_z=2, dt=0.1, hx=lambda x: x[:2], fx=_ct_fx,
+                                    points=points, x_mean_fn=_ct_mean_x, z_mean_fn=_mean_z,
+                                    residual_x=_ct_residual_x, residual_z=_residual_z_heading)
+        ukf.x = np.array([x4[0], x4[1], heading, speed, 0.0])
+        ukf.P = 0.5 * (p5 + p5.T) + 1e-9 * np.eye(5)
+        self.ukf, self.cv = ukf, None
+
+    def predict(self, dt: float) -> None:
+        if self.cv is not None:
+            self.cv.predict(dt)
+            return
+        q = np.zeros((5, 5))
+        a2, w2 = self.params.accel_sigma ** 2, self.params.turn_accel_sigma ** 2
+        q[0, 0] = q[1, 1] = a2 * dt ** 3 / 3
+        q[3, 3] = a2 * dt
+        q[2, 2] = w2 * dt ** 3 / 3
+        q[2, 4] = q[4, 2] = w2 * dt ** 2 / 2
+        q[4, 4] = w2 * dt
+        self.ukf.Q = q
+        self.ukf.predict(dt=dt)
+
+    def apply_ego_motion(self, dx: float, dy: float, dyaw: float) -> None:
+        if self.cv is not None:
+            self.cv.apply_ego_motion(dx, dy, dyaw)
+            return
+        a = np.eye(5)
+        a[:2, :2] = _rot(-dyaw)
+        x = self.ukf.x.copy()
+        x[:2] = a[:2, :2] @ (x[:2] - (dx, dy))
+        x[2] = wrap_angle(x[2] - dyaw)
+        self.ukf.x = x
+        self.ukf.P = a @ self.ukf.P @ a.T
+
+    def heading_sigma(self) -> float:
+        if self.cv is not None:
+            return self.cv.heading_sigma()
+        return float(min(math.sqrt(max(self.ukf.P[2, 2], 0.0)), math.pi))
+
+    def innovation(self, meas: CyclistMeasurement) -> tuple[np.ndarray, np.ndarray]:
+        if self.cv is not None:
+            return self.cv.innovation(meas)
+        xy, cov = centre_measurement(meas, self.heading(), self.heading_sigma(),
+                                     self.params.half_wheelbase)
+        return xy - self.ukf.x[:2], self.ukf.P[:2, :2] + cov
+
+    def update(self, meas: CyclistMeasurement) -> None:
+        if self.cv is not None:
+            self.cv.update(meas)
+            if self.cv.updates >= self.params.ct_switch_updates:
+                self._switch()
+            return
+        x = self.ukf.x
+        xy, cov = centre_measurement(meas, self.heading(), self.heading_sigma(),
+                                     self.params.half_wheelbase)
+        resolved = None
+        # Below min speed (or reversed, which the UKF's speed may drift to) motion cannot tell.
+        if self.params.heading_update and x[3] > self.params.min_speed_for_heading:
+            resolved = resolve_heading(meas, float(x[2]), self.heading_sigma())
+        if resolved is None:
+            self.ukf.update(xy, R=cov, hx=lambda s: s[:2])
+        else:
+            r = np.zeros((3, 3))
+            r[:2, :2] = cov
+            r[2, 2] = resolved[1] ** 2
+            self.ukf.update(np.array([xy[0], xy[1], resolved[0]]), R=r, hx=lambda s: s[:3])
+        self.ukf.x[2] = wrap_angle(self.ukf.x[2])
+        self.ukf.P = 0.5 * (self.ukf.P + self.ukf.P.T)
+
+    def _cv_state(self) -> tuple[np.ndarray, np.ndarray]:
+        x, p = self.ukf.x, self.ukf.P
+        c, s = math.cos(x[2]), math.sin(x[2])
+        j = np.zeros((4, 5))
+        j[0, 0] = j[1, 1] = 1.0
+        j[2, 2], j[2, 3] = -x[3] * s, c
+        j[3, 2], j[3, 3] = x[3] * c, s
+        return np.array([x[0], x[1], x[3] * c, x[3] * s]), j @ p @ j.T
+
+    def mean_cov(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.cv.mean_cov() if self.cv is not None else self._cv_state()
+
+    def heading(self) -> float:
+        if self.cv is not None:
+            return self.cv.heading()
+        x = self.ukf.x
+        return float(wrap_angle(x[2] + (math.pi if x[3] < 0 else 0.0)))
+
+    def mean_motion(self) -> MotionSamples:
+        if self.cv is not None:
+            return self.cv.mean_motion()
+        x = self.ukf.x
+        return MotionSamples(x[None, :2].copy(), x[2:3].copy(), x[3:4].copy(), x[4:5].copy())
+
+    def samples(self, n: int, rng: np.random.Generator) -> MotionSamples:
+        if self.cv is not None:
+            return self.cv.samples(n, rng)
+        s = rng.multivariate_normal(self.ukf.x, self.ukf.P, size=n, method='cholesky')
+        return MotionSamples(s[:, :2], s[:, 2], s[:, 3], s[:, 4])
+
+
+class CoordinatedTurnParticle:
+    """Particle filter over (x, y, heading, speed, turn rate).
+
+    It weighs the axis-ratio cue of each wheel directly (no need to pick among the four heading
+    candidates), and the rear->front heading modulo pi when the wheels are unlabelled; systematic
+    resampling (filterpy) with a little roughening when the effective size halves.
+    """
+
+    def __init__(self, meas: CyclistMeasurement, params: FilterParams,
+                 rng: np.random.Generator) -> None:
+        self.params = params
+        self.rng = rng
+        n = params.n_particles
+        p = np.empty((n, 5))
+        p[:, :2] = rng.multivariate_normal(meas.xy, meas.cov, size=n, method='cholesky')
+        if math.isfinite(meas.heading):
+            h = meas.heading + rng.normal(0.0, max(meas.heading_sigma, 0.05), n)
+            if meas.heading_mod_pi:
+                h += np.pi * (rng.random(n) < 0.5)
+        elif len(meas.candidates):
+            h = rng.choice(meas.candidates, n) + rng.normal(0.0, min(meas.candidate_sigma, 1.0), n)
+        else:
+            h = rng.uniform(-np.pi, np.pi, n)
+        p[:, 2] = wrap_angle(h)
+        p[:, 3] = rng.uniform(0.0, params.max_speed / 2, n)
+        p[:, 4] = rng.normal(0.0, 0.1, n)
+        self.p = p
+        self.w = np.full(n, 1.0 / n)
+        self._cache: tuple[np.ndarray, np.ndarray] | None = None
+
+    def predict(self, dt: float) -> None:
+        n = len(self.p)
+        rng = self.rng
+        sd = math.sqrt(max(dt, 1e-6))
+        speed_noise = rng.normal(0.0, self.params.accel_sigma * sd, n)
+        omega_noise = rng.normal(0.0, self.params.turn_accel_sigma * sd, n)
+        # Integrate the noise over the step (half at the start) so positions spread like CV's.
+        speed = np.maximum(self.p[:, 3] + 0.5 * speed_noise, 0.0)
+        omega = self.p[:, 4] + 0.5 * omega_noise
+        xy, h = ct_propagate(self.p[:, :2], self.p[:, 2], speed, omega, dt)
+        self.p[:, :2] = xy
+        self.p[:, 2] = wrap_angle(h)
+        self.p[:, 3] = np.clip(speed + 0.5 * speed_noise, 0.0, self.params.max_speed)
+        self.p[:, 4] = np.clip(omega + 0.5 * omega_noise, -1.5, 1.5)
+        self._cache = None
+
+    def apply_ego_motion(self, dx: float, dy: float, dyaw: float) -> None:
+        self.p[:, :2] = (self.p[:, :2] - (dx, dy)) @ _rot(-dyaw).T
+        self.p[:, 2] = wrap_angle(self.p[:, 2] - dyaw)
+        self._cache = None
+
+    def _moments(self) -> tuple[np.ndarray, np.ndarray]:
+        if self._cache is None:
+            v = self.p[:, 3:4] * np.stack([np.cos(self.p[:, 2]), np.sin(self.p[:, 2])], axis=1)
+            s = np.hstack([self.p[:, :2], v])
+            mean = self.w @ s
+            d = s - mean
+            self._cache = (mean, (d * self.w[:, None]).T @ d)
+        return self._cache
+
+    def innovation(self, meas: CyclistMeasurement) -> tuple[np.ndarray, np.ndarray]:
+        mean, cov = self._moments()
+        return meas.xy - mean[:2], cov[:2, :2] + meas.cov
+
+    def _position_loglik(self, meas: CyclistMeasurement) -> np.ndarray:
+        if meas.n_wheels != 1 or meas.single_wheel_cov is None:
+            d = self.p[:, :2] - meas.xy
+            return -0.5 * np.einsum('ni,ij,nj->n', d, np.linalg.inv(meas.cov), d)
+        # A single wheel: each particle predicts where that wheel is from its own heading.
+        u = np.stack([np.cos(self.p[:, 2]), np.sin(self.p[:, 2])], axis=1)
+        info = np.linalg.inv(meas.single_wheel_cov + 0.1 ** 2 * np.eye(2))
+        signs = {WHEEL_FRONT: (1.0,), WHEEL_REAR: (-1.0,)}.get(meas.single_wheel_label,
+                                                               (1.0, -1.0))
+        terms = []
+        for sign in signs:
+            d = self.p[:, :2] + sign * self.params.half_wheelbase * u - meas.xy
+            terms.append(-0.5 * np.einsum('ni,ij,nj->n', d, info, d))
+        return np.logaddexp.reduce(np.stack(terms), axis=0)
+
+    def heading_sigma(self) -> float:
+        h = self.p[:, 2]
+        r = math.hypot(float(self.w @ np.cos(h)), float(self.w @ np.sin(h)))
+        return float(min(math.sqrt(-2.0 * math.log(max(r, 1e-12))), math.pi))
+
+    def update(self, meas: CyclistMeasurement) -> None:
+        loglik = self._position_loglik(meas)
+        h = self.p[:, 2]
+        if math.isfinite(meas.heading):
+            diff = wrap_angle(h - meas.heading)
+            if meas.heading_mod_pi:
+                diff = wrap_angle(2.0 * diff) / 2.0
+            sigma = max(meas.heading_sigma, 0.05)
+            # Mixed with a uniform floor: a wrong pair vector must not kill the right particles.
+            loglik += np.log(0.9 * np.exp(-0.5 * (diff / sigma) ** 2) + 0.1 * sigma)
+        else:
+            for b, q, qs, ce in zip(meas.wheel_bearing, meas.wheel_ratio, meas.wheel_ratio_sigma,
+                                    meas.wheel_cos_elevation):
+                pred = ce * np.abs(np.sin(h - b))
+                sigma = max(qs, 0.02)
+                loglik += np.log(0.9 * np.exp(-0.5 * ((pred - q) / sigma) ** 2) + 0.1 * sigma)
+        logw = np.log(np.maximum(self.w, 1e-300)) + loglik
+        logw -= logw.max()
+        w = np.exp(logw)
+        self.w = w / w.sum()
+        n = len(self.w)
+        if 1.0 / np.sum(self.w ** 2) < n / 2:
+            idx = systematic_resample(self.w)
+            self.p = self.p[idx]
+            self.w = np.full(n, 1.0 / n)
+            # Roughening keeps the cloud from collapsing onto a few copies.
+            self.p[:, :2] += self.rng.normal(0.0, 0.02, (n, 2))
+            self.p[:, 2] = wrap_angle(self.p[:, 2] + self.rng.normal(0.0, 0.02, n))
+            self.p[:, 3] = np.maximum(self.p[:, 3] + self.rng.normal(0.0, 0.05, n), 0.0)
+            self.p[:, 4] += self.rng.normal(0.0, 0.01, n)
+        self._cache = None
+
+    def mean_cov(self) -> tuple[np.ndarray, np.ndarray]:
+        mean, cov = self._moments()
+        return mean.copy(), cov.copy()
+
+    def heading(self) -> float:
+        mean, _ = self._moments()
+        if math.hypot(mean[2], mean[3]) > self.params.min_speed_for_heading:
+            return math.atan2(mean[3], mean[2])
+        h = self.p[:, 2]
+        return math.atan2(float(self.w @ np.sin(h)), float(self.w @ np.cos(h)))
+
+    def mean_motion(self) -> MotionSamples:
+        mean, _ = self._moments()
+        omega = float(self.w @ self.p[:, 4])
+        return MotionSamples(mean[None, :2].copy(), np.array([math.atan2(mean[3], mean[2])]),
+                             np.array([math.hypot(mean[2], mean[3])]), np.array([omega]))
+
+    def samples(self, n: int, rng: np.random.Generator) -> MotionSamples:
+        idx = rng.choice(len(self.p), size=n, p=self.w)
+        s = self.p[idx]
+        return MotionSamples(s[:, :2].copy(), s[:, 2].copy(), s[:, 3].copy(), s[:, 4].copy())
+
+
+def make_filter(meas: CyclistMeasurement, params: FilterParams,
+                rng: np.random.Generator) -> CyclistFilter:
+    if params.filter == 'kalman':
+        return ConstantVelocityKalman(meas, params)
+    if params.filter == 'kalman_ct':
+        return CoordinatedTurnUnscented(meas, params)
+    return CoordinatedTurnParticle(meas, params, rng)
+
+
+@dataclass(frozen=True)
+class TrackerParams:
+    """Everything the multi-cyclist tracker is configured with."""
+
+    filter: FilterParams = field(default_factory=FilterParams)
+    geometry: WheelGeometryParams = field(default_factory=WheelGeometryParams)
+    pairing: PairingParams = field(default_factory=PairingParams)
+    life: TrackLifeParams = field(default_factory=TrackLifeParams)
+    gate_chi2: float = 13.8           # association gate on the squared Mahalanobis distance. 1-100.
+    max_dt: float = 2.0               # a longer gap between frames restarts the tracks, s. 0.1-60.
+    default_ego_speed: float = 0.0    # ego speed without odometry, m/s. 0-70.
+
+
+@dataclass
+class Track:
+    id: str
+    filter: CyclistFilter
+    life: TrackLife
+    n_wheels: int = 0
+
+    @property
+    def confirmed(self) -> bool:
+        return self.life.status == CONFIRMED
+
+
+@dataclass
+class FrameInput:
+    """One frame's wheel ellipses with the optional front/rear labels and detector groups."""
+
+    ellipses: list[Ellipse]
+    labels: np.ndarray | None = None
+    groups: np.ndarray | None = None
+
+
+@dataclass
+class StepResult:
+    """What one tracker step produced: states of confirmed tracks and human-readable notes."""
+
+    states: list[CyclistState]
+    tracks: list[Track]
+    notes: list[str]
+    rejected_wheels: list[str]
+
+
+class CyclistTracker:
+    """Multi-cyclist tracker over frames, living in the current base_link."""
+
+    def __init__(self, params: TrackerParams = TrackerParams()) -> None:
+        self.params = params
+        self.tracks: list[Track] = []
+        self.last_time: float | None = None
+        self.rng = np.random.default_rng(params.filter.seed)
+        self._next_id = 1
+
+    def reset(self) -> None:
+        self.tracks = []
+        self.last_time = None
+
+    def step(self, time: float, frame: FrameInput, camera: CameraModel,
+             ego_speed: float | None = None, ego_yaw_rate: float = 0.0) -> StepResult:
+        """Advance to time (s), apply the ego motion since the last frame, update with the frame."""
+        notes: list[str] = []
+        if not math.isfinite(time):
+            raise ValueError(f'frame time must be finite, got {time}')
+        speed = self.params.default_ego_speed if ego_speed is None else ego_speed
+        if self.last_time is not None:
+            dt = time - self.last_time
+            if dt < 0:
+                notes.append(f'time went backwards by {-dt:.3f} s: tracks reset')
+                self.reset()
+            elif dt > self.params.max_dt:
+                notes.append(f'{dt:.2f} s since the last frame (> max_dt {self.params.max_dt} s): '
+                             'tracks reset')
+                self.reset()
+        dt = 0.0 if self.last_time is None else time - self.last_time
+        if dt > 0:
+            dx, dy, dyaw = ego_displacement(speed, ego_yaw_rate, dt)
+            for track in self.tracks:
+                track.filter.apply_ego_motion(dx, dy, dyaw)
+                track.filter.predict(dt)
+        self.last_time = time
+
+        wheels = wheels_on_ground(frame.ellipses, camera, self.params.geometry)
+        rejected = [f'ellipse {i}: {r}' for i, r in enumerate(wheels.reason) if r]
+        measurements = pair_wheels(wheels, frame.labels, frame.groups, self.params.pairing)
+
+        cost = np.full((len(self.tracks), len(measurements)), np.inf)
+        for r, track in enumerate(self.tracks):
+            for c, meas in enumerate(measurements):
+                y, s = track.filter.innovation(meas)
+                try:
+                    d2 = float(y @ np.linalg.solve(s, y))
+                except np.linalg.LinAlgError:
+                    continue
+                cost[r, c] = d2 + math.log(max(np.linalg.det(s), 1e-12))
+                if d2 > self.params.gate_chi2:
+                    cost[r, c] = np.inf
+        matches, lost, new = associate(cost, math.inf)  # gated above: barred cells are inf
+        for r, c in matches:
+            self.tracks[r].filter.update(measurements[c])
+            self.tracks[r].life.record(True, time)
+            self.tracks[r].n_wheels = measurements[c].n_wheels
+        for r in lost:
+            self.tracks[r].life.record(False, time)
+        self.tracks = [t for t in self.tracks if not t.life.dead(time)]
+        for c in new:
+            life = TrackLife(self.params.life, last_update_time=time)
+            life.record(True, time)
+            self.tracks.append(Track(id=f'cyclist_{self._next_id}',
+                                     filter=make_filter(measurements[c], self.params.filter,
+                                                        self.rng),
+                                     life=life, n_wheels=measurements[c].n_wheels))
+            self._next_id += 1
+        states = [self.state_of(t) for t in self.tracks if t.confirmed]
+        return StepResult(states=states, tracks=[t for t in self.tracks if t.confirmed],
+                          notes=notes, rejected_wheels=rejected)
+
+    @staticmethod
+    def state_of(track: Track) -> CyclistState:
+        mean, cov = track.filter.mean_cov()
+        hits = sum(track.life.history) / max(len(track.life.history), 1)
+        confidence = hits * (1.0 if track.n_wheels >= 2 else 0.6)
+        return CyclistState(id=track.id, x=float(mean[0]), y=float(mean[1]), vx=float(mean[2]),
+                            vy=float(mean[3]), heading=float(track.filter.heading()),
+                            speed=float(math.hypot(mean[2], mean[3])), covariance=cov,
+                            confidence=float(confidence))

@@ -1,0 +1,245 @@
+"""Monocular wheel geometry: each wheel ellipse -> the wheel's ground point, with a covariance.
+
+Two independent estimates per wheel, fused in information form:
+  (a) ground contact: the ellipse's lowest image point back-projected onto the road (z = 0) with the
+      camera height and pitch; noise from the pixel noise (and the mounting pitch's uncertainty)
+      propagated through the back-projection's Jacobian;
+  (b) apparent size: the wheel seen along the ray through the ellipse centre at the range where a
+      wheel of the prior diameter (20-29 inch bicycles: 0.50-0.74 m tyre outer diameter) has the
+      measured image size; noise from the diameter prior's spread and the pixel noise.
+
+For (b) and for the heading cue the image ellipse is mapped back, through the projection's local
+Jacobian at the wheel centre, onto the plane perpendicular to the line of sight. There the wheel
+(a vertical circle of radius r at range D) is an ellipse with semi-axes r / D along the vertical
+direction m and r / D * |n . d| across it, n the wheel plane's normal and d the line of sight. So
+  D = r / s_major and |n . d| = s_minor / s_major = cos(elevation) |sin(heading - bearing)|,
+first-order exact in r / D (verified against CameraModel.project_circle in the tests).
+The axis ratio leaves heading four-fold ambiguous (bearing +- delta, bearing + pi +- delta); the
+rear->front wheel vector and, over time, the direction of motion pick the candidate.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+
+import numpy as np
+
+from cyclist_state_ros.core.camera import CameraModel
+from cyclist_state_ros.core.ellipse import ellipse_lowest_point
+from cyclist_state_ros.core.types import Ellipse
+
+INCH = 0.0254
+
+
+@dataclass(frozen=True)
+class WheelGeometryParams:
+    """Measurement model of one wheel ellipse. Ranges are what the predictor node accepts."""
+
+    # Tyre outer diameter prior, uniform over [min, max] (m; 20-29 inch rims with tyres). 0.3-1.0.
+    wheel_diameter_min: float = 0.50
+    wheel_diameter_max: float = 0.74
+    # Std of each fitted ellipse parameter (centre, semi-axes), px. 0.1-10.
+    ellipse_noise_px: float = 1.0
+    # Std of the camera pitch relative to the road (vehicle pitching, road slope), rad. 0-0.05.
+    pitch_sigma: float = 0.001
+    # Extra ground-point std for model error (flat road assumption, tangent-point offset), m. 0-1.
+    model_sigma: float = 0.05
+    # Wheels beyond this horizontal range from the camera are rejected as unusable, m. 5-200.
+    max_range: float = 60.0
+    # Smallest usable semi-major axis, px. 1-50.
+    min_semi_major_px: float = 3.0
+
+    def __post_init__(self) -> None:
+        if not 0.1 < self.wheel_diameter_min <= self.wheel_diameter_max:
+            raise ValueError('wheel diameter prior must satisfy 0.1 < min <= max, got '
+                             f'{self.wheel_diameter_min}..{self.wheel_diameter_max}')
+        for name in ('ellipse_noise_px', 'max_range', 'min_semi_major_px'):
+            if not getattr(self, name) > 0:
+                raise ValueError(f'{name} must be positive, got {getattr(self, name)}')
+        if self.pitch_sigma < 0 or self.model_sigma < 0:
+            raise ValueError('pitch_sigma and model_sigma must be >= 0')
+
+    @property
+    def radius_mean(self) -> float:
+        return 0.25 * (self.wheel_diameter_min + self.wheel_diameter_max)
+
+    @property
+    def radius_sigma(self) -> float:
+        # Std of a uniform distribution over the radius interval.
+        return 0.5 * (self.wheel_diameter_max - self.wheel_diameter_min) / math.sqrt(12.0)
+
+
+@dataclass
+class WheelsOnGround:
+    """Per-wheel estimates for N ellipses (arrays of length N, invalid rows hold NaN).
+
+    xy, cov: fused ground point and its 2x2 covariance (base_link); contact_xy/_cov and size_xy/_cov
+    the two estimates before fusion. axis_ratio = |n . d|, bearing = azimuth of the line of sight
+    from the camera, cos_elevation of that line, ratio_sigma the ratio's std; delta, delta_sigma: |heading - bearing| folded into
+    [0, pi/2] and its std. semi_major_px for size checks in pairing. range_m: horizontal range from
+    the camera. reason: why a wheel is invalid ('' when valid).
+    """
+
+    valid: np.ndarray
+    xy: np.ndarray
+    cov: np.ndarray
+    contact_xy: np.ndarray
+    contact_cov: np.ndarray
+    size_xy: np.ndarray
+    size_cov: np.ndarray
+    axis_ratio: np.ndarray
+    bearing: np.ndarray
+    cos_elevation: np.ndarray
+    ratio_sigma: np.ndarray
+    delta: np.ndarray
+    delta_sigma: np.ndarray
+    semi_major_px: np.ndarray
+    range_m: np.ndarray
+    reason: list[str]
+
+    def __len__(self) -> int:
+        return len(self.valid)
+
+    def heading_candidates(self, i: int) -> np.ndarray:
+        """The four headings compatible with wheel i's axis ratio (rad, wrapped to (-pi, pi])."""
+        b, d = self.bearing[i], self.delta[i]
+        return wrap_angle(np.array([b + d, b - d, b + math.pi + d, b + math.pi - d]))
+
+
+def wrap_angle(a: np.ndarray | float) -> np.ndarray | float:
+    """Angles to (-pi, pi]."""
+    return np.arctan2(np.sin(a), np.cos(a))
+
+
+def _ellipse_arrays(ellipses: list[Ellipse]) -> np.ndarray:
+    return np.array([[e.center_x, e.center_y, e.semi_major, e.semi_minor, e.angle]
+                     for e in ellipses], dtype=float).reshape(-1, 5)
+
+
+def _quadratic_forms(params: np.ndarray) -> np.ndarray:
+    """(N, 5) ellipse parameters -> (N, 2, 2) Q with (x - c)^T Q (x - c) = 1 on the ellipse."""
+    c, s = np.cos(params[:, 4]), np.sin(params[:, 4])
+    rot = np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)
+    inv_axes = np.zeros((len(params), 2, 2))
+    inv_axes[:, 0, 0] = 1.0 / params[:, 2] ** 2
+    inv_axes[:, 1, 1] = 1.0 / params[:, 3] ** 2
+    return rot @ inv_axes @ np.swapaxes(rot, 1, 2)
+
+
+def _information_fuse(xa: np.ndarray, pa: np.ndarray, xb: np.ndarray,
+                      pb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    ia, ib = np.linalg.inv(pa), np.linalg.inv(pb)
+    p = np.linalg.inv(ia + ib)
+    x = (p @ (ia @ xa[..., None] + ib @ xb[..., None]))[..., 0]
+    return x, 0.5 * (p + np.swapaxes(p, -1, -2))
+
+
+def wheels_on_ground(ellipses: list[Ellipse], camera: CameraModel,
+                     params: WheelGeometryParams = WheelGeometryParams()) -> WheelsOnGround:
+    """Ground points, covariances and heading cues of the wheels behind the ellipses (vectorised)."""
+    e = _ellipse_arrays(ellipses)
+    n = len(e)
+    reason = [''] * n
+    finite = np.all(np.isfinite(e), axis=1)
+    for i in np.flatnonzero(~finite):
+        reason[i] = 'non-finite ellipse parameter'
+    safe = np.where(finite[:, None], e, np.array([1.0, 1.0, 10.0, 10.0, 0.0]))
+    small = finite & ((safe[:, 3] <= 0.0) | (safe[:, 2] < params.min_semi_major_px))
+    for i in np.flatnonzero(small):
+        reason[i] = (f'degenerate ellipse (semi-axes {e[i, 2]:.2f}, {e[i, 3]:.2f} px; need minor > 0 '
+                     f'and major >= {params.min_semi_major_px} px)')
+    safe[small, 2:4] = 10.0
+    ok = finite & ~small
+
+    sigma_px = params.ellipse_noise_px
+    # (a) ground contact of the lowest image point, Jacobian by finite differences (one call).
+    lowest = np.array([ellipse_lowest_point(Ellipse(*row)) for row in safe]).reshape(-1, 2)
+    step = 0.5
+    probe = np.concatenate([lowest, lowest + [step, 0.0], lowest + [0.0, step]])
+    ground, hits = camera.pixel_to_plane(probe, 0.0)
+    g0, gu, gv = ground[:n, :2], ground[n:2 * n, :2], ground[2 * n:, :2]
+    hit = hits[:n] & hits[n:2 * n] & hits[2 * n:]
+    for i in np.flatnonzero(ok & ~hit):
+        reason[i] = 'lowest point at or above the horizon: no ground intersection'
+    ok &= hit
+    jac = np.stack([(gu - g0) / step, (gv - g0) / step], axis=-1)  # (N, 2 ground, 2 pixel)
+    # Lowest point = centre + half height: both noisy; pitch shifts v by fy * pitch error.
+    var_u = 2.0 * sigma_px ** 2
+    var_v = 2.0 * sigma_px ** 2 + (camera.fy * params.pitch_sigma) ** 2
+    pix_cov = np.diag([var_u, var_v])
+    contact_cov = jac @ pix_cov @ np.swapaxes(jac, 1, 2) + params.model_sigma ** 2 * np.eye(2)
+
+    # (b) apparent size: pull the image ellipse back onto the plane perpendicular to the ray.
+    centres = safe[:, :2]
+    d_opt = np.stack([(centres[:, 0] - camera.cx) / camera.fx, (centres[:, 1] - camera.cy) / camera.fy,
+                      np.ones(n)], axis=1)
+    d_opt /= np.linalg.norm(d_opt, axis=1, keepdims=True)
+    r_opt = camera.rotation_base_from_optical  # columns: optical axes in base_link
+    up_opt = r_opt.T @ np.array([0.0, 0.0, 1.0])
+    m = up_opt[None, :] - (d_opt @ up_opt)[:, None] * d_opt
+    m /= np.linalg.norm(m, axis=1, keepdims=True)
+    m2 = np.cross(d_opt, m)
+    # Pinhole Jacobian at unit range along the ray: du = fx / Z (dX - X/Z dZ), Z = d_z.
+    xn, yn, dz = d_opt[:, 0] / d_opt[:, 2], d_opt[:, 1] / d_opt[:, 2], d_opt[:, 2]
+    j1 = np.zeros((n, 2, 3))
+    j1[:, 0, 0] = camera.fx / dz
+    j1[:, 0, 2] = -camera.fx * xn / dz
+    j1[:, 1, 1] = camera.fy / dz
+    j1[:, 1, 2] = -camera.fy * yn / dz
+    j2 = np.stack([np.einsum('nij,nj->ni', j1, m), np.einsum('nij,nj->ni', j1, m2)], axis=-1)
+    q_plane = np.swapaxes(j2, 1, 2) @ _quadratic_forms(safe) @ j2
+    evals = np.linalg.eigvalsh(q_plane)  # ascending: the smallest belongs to the major axis
+    evals = np.maximum(evals, 1e-300)
+    s_major = 1.0 / np.sqrt(evals[:, 0])
+    s_minor = 1.0 / np.sqrt(evals[:, 1])
+    r_mean, r_sigma = params.radius_mean, params.radius_sigma
+    dist = r_mean / s_major
+    d_base = d_opt @ r_opt.T
+    centre_3d = camera.position + dist[:, None] * d_base
+    horiz = np.linalg.norm(d_base[:, :2], axis=1)
+    bearing_dir = d_base[:, :2] / np.maximum(horiz, 1e-12)[:, None]
+    # Range error: diameter prior spread and the semi-major's pixel noise; across: centre noise.
+    rel_sigma = np.hypot(r_sigma / r_mean, sigma_px / safe[:, 2])
+    along_sigma = dist * horiz * rel_sigma
+    across_sigma = dist * sigma_px / camera.fx
+    across_dir = np.stack([-bearing_dir[:, 1], bearing_dir[:, 0]], axis=1)
+    size_cov = (along_sigma[:, None, None] ** 2 * bearing_dir[:, :, None] * bearing_dir[:, None, :]
+                + across_sigma[:, None, None] ** 2 * across_dir[:, :, None] * across_dir[:, None, :]
+                + params.model_sigma ** 2 * np.eye(2))
+    size_xy = centre_3d[:, :2]
+
+    xy, cov = _information_fuse(g0, contact_cov, size_xy, size_cov)
+    rel = xy - camera.position[:2]
+    range_m = np.linalg.norm(rel, axis=1)
+    far = ok & (range_m > params.max_range)
+    for i in np.flatnonzero(far):
+        reason[i] = f'wheel at {range_m[i]:.1f} m, beyond max_range {params.max_range} m'
+    ok &= ~far
+    # The size estimate sits behind the camera only for nonsense ellipses.
+    behind = ok & ((g0 - camera.position[:2]) @ np.array([math.cos(camera.yaw), math.sin(camera.yaw)])
+                   <= 0.0)
+    for i in np.flatnonzero(behind):
+        reason[i] = 'ground point behind the camera'
+    ok &= ~behind
+
+    # Heading cue: |n . d| = cos(elev) |sin(heading - bearing)|.
+    ratio = s_minor / s_major
+    cos_elev = horiz
+    sin_delta = np.clip(ratio / np.maximum(cos_elev, 1e-9), 0.0, 1.0)
+    delta = np.arcsin(sin_delta)
+    ratio_sigma = sigma_px * np.sqrt(1.0 + ratio ** 2) / safe[:, 2]
+    # Linearised std, capped where d(ratio)/d(delta) vanishes (delta ~ 90 deg).
+    cos_delta = np.sqrt(np.maximum(1.0 - sin_delta ** 2, 0.0))
+    delta_sigma = np.minimum(ratio_sigma / np.maximum(cos_elev * cos_delta, 1e-9),
+                             np.sqrt(2.0 * ratio_sigma / np.maximum(cos_elev, 1e-9)))
+    bearing = np.arctan2(rel[:, 1], rel[:, 0])
+
+    nan2 = np.full(2, np.nan)
+    for arr in (xy, g0, size_xy):
+        arr[~ok] = nan2
+    for arr in (cov, contact_cov, size_cov):
+        arr[~ok] = np.nan
+    return WheelsOnGround(valid=ok, xy=xy, cov=cov, contact_xy=g0, contact_cov=contact_cov,
+                          size_xy=size_xy, size_cov=size_cov, axis_ratio=ratio, ratio_sigma=ratio_sigma, bearing=bearing,
+                          cos_elevation=cos_elev, delta=delta, delta_sigma=delta_sigma,
+                          semi_major_px=safe[:, 2], range_m=range_m, reason=reason)
