@@ -12,6 +12,7 @@ import signal
 import subprocess
 import sys
 import time
+from typing import Callable
 
 NODE_NAMES = ('wheel_detector', 'ellipse_fitter', 'collision_predictor')
 
@@ -31,6 +32,25 @@ def graph_environment(shared_memory: bool = True) -> dict[str, str]:
         env['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(config_dir() / 'fastdds_shm.xml')
     env['PYTHONUNBUFFERED'] = '1'
     return env
+
+
+def wait_for_graph(checks: list[tuple[str, Callable[[], bool]]], graph: 'NodeGraph',
+                   timeout_s: float) -> list[str]:
+    """Poll (description, is_ready) checks until all pass; returns what is still pending.
+
+    Stops early when a node process dies (its name then leads the pending list).
+    """
+    deadline = time.monotonic() + timeout_s
+    pending = [d for d, _ in checks]
+    while time.monotonic() < deadline:
+        dead = [n.name for n in graph.nodes.values() if not n.alive]
+        if dead:
+            return [f'node {name} died' for name in dead] + pending
+        pending = [d for d, ready in checks if not ready()]
+        if not pending:
+            return []
+        time.sleep(0.1)
+    return pending
 
 
 @dataclass

@@ -12,7 +12,7 @@ import tempfile
 import threading
 import time
 
-from cyclist_state_ros.graph import NodeGraph, graph_environment
+from cyclist_state_ros.graph import NodeGraph, graph_environment, wait_for_graph
 
 INPUT_TOPICS = {'/camera/image_raw': 'sensor_msgs/msg/Image',
                 '/camera/camera_info': 'sensor_msgs/msg/CameraInfo',
@@ -163,25 +163,20 @@ class GraphRun:
                 raise
 
     def _wait_ready(self, graph: NodeGraph, player, echo) -> bool:
-        deadline = time.monotonic() + self.options.ready_timeout_s
-        pending = ['warnings publisher']
-        while time.monotonic() < deadline:
-            if self._report_dead(graph):
-                return False
-            pending = []
-            if echo.count_publishers('/cyclist/collision_warnings') < 1:
-                pending.append('a publisher of /cyclist/collision_warnings')
-            if player is not None:
-                for topic, count in READY_SUBSCRIBERS:
-                    pub = player.publishers_by_topic.get(topic)
-                    if pub is not None and pub.get_subscription_count() < count:
-                        pending.append(f'{count} subscribers on {topic}')
-            if not pending:
-                return True
-            time.sleep(0.1)
-        print(f'error: graph not ready after {self.options.ready_timeout_s:.0f} s: waiting for '
-              f'{", ".join(pending)} (node logs in {self.log_dir})', file=sys.stderr)
-        return False
+        checks = [('a publisher of /cyclist/collision_warnings',
+                   lambda: echo.count_publishers('/cyclist/collision_warnings') >= 1)]
+        if player is not None:
+            for topic, count in READY_SUBSCRIBERS:
+                pub = player.publishers_by_topic.get(topic)
+                if pub is not None:
+                    checks.append((f'{count} subscribers on {topic}',
+                                   lambda p=pub, c=count: p.get_subscription_count() >= c))
+        pending = wait_for_graph(checks, graph, self.options.ready_timeout_s)
+        if pending:
+            self._report_dead(graph)
+            print(f'error: graph not ready: waiting for {", ".join(pending)} '
+                  f'(node logs in {self.log_dir})', file=sys.stderr)
+        return not pending
 
     def _report_dead(self, graph: NodeGraph) -> bool:
         dead = graph.dead_nodes()
