@@ -89,11 +89,14 @@ def image_to_rgb(image: np.ndarray, encoding: str = 'bgr8') -> np.ndarray:
             image = image[:, :, 0]
         if image.ndim != 2:
             raise ValueError(f'mono8 image must be (H, W), got shape {image.shape}')
-        return cv2.cvtColor(image, cv2.COLOR_GRAY2RGB)
+        if image.shape[0] < 8 or image.shape[1] < 8:
+            raise ValueError(f'image too small for detection: {image.shape[1]}x{image.shape[0]}')
+        return cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_GRAY2RGB)
     if image.ndim != 3 or image.shape[2] != 3:
         raise ValueError(f'{encoding} image must be (H, W, 3), got shape {image.shape}')
     if image.shape[0] < 8 or image.shape[1] < 8:
         raise ValueError(f'image too small for detection: {image.shape[1]}x{image.shape[0]}')
+    image = np.ascontiguousarray(image)  # e.g. an rgb8 message viewed as BGR with a -1 stride
     return cv2.cvtColor(image, cv2.COLOR_BGR2RGB) if encoding == 'bgr8' else image
 
 
