@@ -15,6 +15,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     'tdcb2bag': ('cyclist_state_ros.commands.tdcb2bag', 'pack a TDCB sequence into an MCAP bag'),
     'play': ('cyclist_state_ros.commands.play', 'publish a bag with its original timing'),
     'echo': ('cyclist_state_ros.commands.echo', 'show collision warnings as a driver display'),
+    'bench': ('cyclist_state_ros.commands.bench', 'latency and throughput of the graph'),
     'evaluate': ('cyclist_state_ros.commands.evaluate', 'evaluate a stage or the whole graph'),
     'train': ('cyclist_state_ros.commands.train', 'train the wheel detector (synthetic + VIA data)'),
 }

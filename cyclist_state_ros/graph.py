@@ -11,6 +11,7 @@ from pathlib import Path
 import signal
 import subprocess
 import sys
+import threading
 import time
 from typing import Callable
 
@@ -51,6 +52,21 @@ def wait_for_graph(checks: list[tuple[str, Callable[[], bool]]], graph: 'NodeGra
             return []
         time.sleep(0.1)
     return pending
+
+
+def spin_in_background(executor, stop: threading.Event) -> threading.Thread:
+    """Spin an executor on a daemon thread until stop is set."""
+    def spin() -> None:
+        while not stop.is_set():
+            try:
+                executor.spin_once(timeout_sec=0.05)
+            except Exception:  # noqa: BLE001  shutdown races end the loop
+                if stop.is_set():
+                    return
+                raise
+    thread = threading.Thread(target=spin, daemon=True)
+    thread.start()
+    return thread
 
 
 @dataclass

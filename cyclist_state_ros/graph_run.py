@@ -12,7 +12,8 @@ import tempfile
 import threading
 import time
 
-from cyclist_state_ros.graph import NodeGraph, graph_environment, wait_for_graph
+from cyclist_state_ros.graph import (NodeGraph, graph_environment, spin_in_background,
+                                     wait_for_graph)
 
 INPUT_TOPICS = {'/camera/image_raw': 'sensor_msgs/msg/Image',
                 '/camera/camera_info': 'sensor_msgs/msg/CameraInfo',
@@ -99,8 +100,7 @@ class GraphRun:
                 nodes.append(player)
             for n in nodes:
                 executor.add_node(n)
-            spin_thread = threading.Thread(target=self._spin, args=(executor, stop), daemon=True)
-            spin_thread.start()
+            spin_in_background(executor, stop)
 
             if not self._wait_ready(graph, player, echo):
                 return 1
@@ -151,16 +151,6 @@ class GraphRun:
                 n.destroy_node()
             rclpy.try_shutdown()
         return status
-
-    @staticmethod
-    def _spin(executor, stop: threading.Event) -> None:
-        while not stop.is_set():
-            try:
-                executor.spin_once(timeout_sec=0.05)
-            except Exception:  # noqa: BLE001  shutdown races end the loop
-                if stop.is_set():
-                    return
-                raise
 
     def _wait_ready(self, graph: NodeGraph, player, echo) -> bool:
         checks = [('a publisher of /cyclist/collision_warnings',
