@@ -16,6 +16,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, fields, replace
 import json
 import math
+import pickle
 from pathlib import Path
 
 import cv2
@@ -260,7 +261,8 @@ def load_model_file(weights: Path) -> tuple[WheelNet, dict]:
         arch = WheelNetConfig.from_dict(blob['architecture'])
         model = WheelNet(arch)
         model.load_state_dict(blob['state_dict'])
-    except (KeyError, RuntimeError, TypeError, ValueError, EOFError, OSError) as exc:
+    except (KeyError, RuntimeError, TypeError, ValueError, EOFError, OSError,
+            pickle.UnpicklingError) as exc:
         raise ValueError(f'{weights}: not a wheel detector weights file ({type(exc).__name__}: '
                          f'{exc})') from None
     config_path = weights.with_suffix('.json')

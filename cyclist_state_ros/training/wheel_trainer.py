@@ -13,6 +13,7 @@ import datetime
 import json
 import math
 from pathlib import Path
+import pickle
 import platform
 import subprocess
 import time
@@ -202,7 +203,7 @@ def load_checkpoint(path: Path, settings: TrainSettings) -> tuple[TrainState, np
         rng = np.random.default_rng()
         rng.bit_generator.state = json.loads(blob['numpy_rng'])
         torch.set_rng_state(blob['torch_rng'])
-    except (KeyError, RuntimeError, TypeError, EOFError) as exc:
+    except (KeyError, RuntimeError, TypeError, EOFError, pickle.UnpicklingError) as exc:
         raise ValueError(f'{path}: not a wheel-detector checkpoint ({type(exc).__name__}: '
                          f'{exc})') from None
     return state, rng
@@ -256,7 +257,7 @@ def train_steps(state: TrainState, sampler: CropSampler, settings: TrainSettings
             _update_ema(state.ema, state.model, min(s.ema_decay, (1 + state.step) / (10 + state.step)))
             state.step += 1
             state.elapsed_s += time.perf_counter() - t0
-            value = float(loss.total)
+            value = float(loss.total.detach())
             smooth = value if smooth is None else 0.98 * smooth + 0.02 * value
             if state.step % 50 == 0 or state.step == until_step:
                 state.history.append({'step': state.step, 'loss': smooth, 'heatmap': loss.heatmap,
