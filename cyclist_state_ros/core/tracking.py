@@ -20,7 +20,8 @@ from cyclist_state_ros.core.camera import CameraModel
 from cyclist_state_ros.core.cyclist_association import (CONFIRMED, CyclistMeasurement,
                                                         PairingParams, TrackLife, TrackLifeParams,
                                                         associate, pair_wheels)
-from cyclist_state_ros.core.types import CyclistState, Ellipse, WHEEL_FRONT, WHEEL_UNKNOWN
+from cyclist_state_ros.core.types import (CyclistState, Ellipse, WHEEL_FRONT, WHEEL_REAR,
+                                          WHEEL_UNKNOWN)
 from cyclist_state_ros.core.wheel_geometry import (WheelGeometryParams, wheels_on_ground,
                                                    wrap_angle)
 
@@ -56,6 +57,14 @@ def ego_displacement(speed: float, yaw_rate: float, dt: float) -> tuple[float, f
     if abs(yaw_rate) < 1e-6:
         return speed * dt, 0.0, dyaw
     return speed / yaw_rate * math.sin(dyaw), speed / yaw_rate * (1.0 - math.cos(dyaw)), dyaw
+
+
+def gaussian_samples(mean: np.ndarray, cov: np.ndarray, n: int,
+                     rng: np.random.Generator) -> np.ndarray:
+    """n draws of N(mean, cov); eigen-decomposed so a slightly indefinite cov (round-off) works."""
+    evals, evecs = np.linalg.eigh(0.5 * (cov + cov.T))
+    scale = evecs * np.sqrt(np.maximum(evals, 0.0))
+    return mean + rng.standard_normal((n, len(mean))) @ scale.T
 
 
 def _rot(angle: float) -> np.ndarray:
@@ -246,9 +255,15 @@ class ConstantVelocityKalman:
                              np.array([math.hypot(x[2], x[3])]), np.zeros(1))
 
     def samples(self, n: int, rng: np.random.Generator) -> MotionSamples:
-        s = rng.multivariate_normal(self.kf.x, self.kf.P, size=n, method='cholesky')
+        s = gaussian_samples(self.kf.x, self.kf.P, n, rng)
         return MotionSamples(s[:, :2], np.arctan2(s[:, 3], s[:, 2]), np.hypot(s[:, 2], s[:, 3]),
                              np.zeros(n))
+
+
+def _psd_sqrt(p: np.ndarray) -> np.ndarray:
+    """U with U^T U = p (rows are the sigma-point offsets), tolerant of round-off indefiniteness."""
+    evals, evecs = np.linalg.eigh(0.5 * (p + p.T))
+    return np.sqrt(np.maximum(evals, 1e-12))[:, None] * evecs.T
 
 
 def _ct_fx(x: np.ndarray, dt: float) -> np.ndarray:
@@ -309,7 +324,7 @@ class CoordinatedTurnUnscented:
         p5[2, 2] = min(p5[2, 2] + 0.05 ** 2, math.pi ** 2)
         p5[4, 4] = 0.2 ** 2
         points = MerweScaledSigmaPoints(5, alpha=0.3, beta=2.0, kappa=0.0,
-                                        subtract=_ct_residual_x)
+                                        sqrt_method=_psd_sqrt, subtract=_ct_residual_x)
         ukf = UnscentedKalmanFilter(dim_x=5, dim_z=2, dt=0.1, hx=lambda x: x[:2], fx=_ct_fx,
                                     points=points, x_mean_fn=_ct_mean_x, z_mean_fn=_mean_z,
                                     residual_x=_ct_residual_x, residual_z=_residual_z_heading)
@@ -405,7 +420,7 @@ class CoordinatedTurnUnscented:
     def samples(self, n: int, rng: np.random.Generator) -> MotionSamples:
         if self.cv is not None:
             return self.cv.samples(n, rng)
-        s = rng.multivariate_normal(self.ukf.x, self.ukf.P, size=n, method='cholesky')
+        s = gaussian_samples(self.ukf.x, self.ukf.P, n, rng)
         return MotionSamples(s[:, :2], s[:, 2], s[:, 3], s[:, 4])
 
 
@@ -423,7 +438,7 @@ class CoordinatedTurnParticle:
         self.rng = rng
         n = params.n_particles
         p = np.empty((n, 5))
-        p[:, :2] = rng.multivariate_normal(meas.xy, meas.cov, size=n, method='cholesky')
+        p[:, :2] = gaussian_samples(meas.xy, meas.cov, n, rng)
         if math.isfinite(meas.heading):
             h = meas.heading + rng.normal(0.0, max(meas.heading_sigma, 0.05), n)
             if meas.heading_mod_pi:

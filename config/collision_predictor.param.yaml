@@ -1,0 +1,76 @@
+# collision_predictor: wheel ellipses + camera info + odometry -> cyclist states and warnings.
+# Every value here is a ROS parameter of the node (dotted names = nested keys); ranges in [].
+# `cyclist-state evaluate collision` reads this same file, so evaluation and node agree.
+/**:
+  ros__parameters:
+    ellipses_topic: /cyclist/ellipses
+    camera_info_topic: /camera/camera_info
+    odometry_topic: /vehicle/odometry
+    states_topic: /cyclist/states
+    warnings_topic: /cyclist/collision_warnings
+    odometry_timeout_s: 0.5          # older odometry -> tracking.default_ego_speed [0, 10]
+    camera:                          # mounting in base_link (TDCB left camera defaults)
+      x: 1.7                         # m [-5, 10]
+      y: 0.1                         # m [-3, 3]
+      z: 1.22                        # m above the road [0.2, 5]
+      yaw: -0.0195                   # rad, positive turns left [-0.5, 0.5]
+      pitch: 0.038                   # rad, positive looks down [-0.5, 0.5]
+      roll: 0.0                      # rad [-0.5, 0.5]
+    geometry:
+      wheel_diameter_min: 0.5        # tyre outer diameter prior, lower end (m) [0.3, 1]
+      wheel_diameter_max: 0.74       # tyre outer diameter prior, upper end (m) [0.3, 1]
+      ellipse_noise_px: 1.0          # std of each fitted ellipse parameter (px) [0.1, 10]
+      pitch_sigma: 0.001             # std of the camera pitch to the road (rad) [0, 0.05]
+      model_sigma: 0.05              # extra ground-point std for model error (m) [0, 1]
+      max_range: 60.0                # wheels farther than this are rejected (m) [5, 200]
+      min_semi_major_px: 3.0         # smallest usable semi-major axis (px) [1, 50]
+    pairing:
+      wheelbase_min: 0.85            # plausible wheelbase on the ground, lower end (m) [0.5, 2]
+      wheelbase_max: 1.25            # plausible wheelbase on the ground, upper end (m) [0.5, 2]
+      wheelbase_gate_sigma: 3.0      # pairing gate beyond the range (std) [1, 10]
+      max_log_size_ratio: 0.4        # largest |log| ratio of paired wheel sizes [0.05, 2]
+      single_wheel_extra_var: 0.3    # variance added for a lone wheel (m^2) [0, 1]
+    life:
+      confirm_hits: 3                # M: hits in the last N frames that confirm a track [1, 20]
+      confirm_window: 5              # N of the M-of-N confirmation [1, 30]
+      delete_misses_tentative: 2     # misses in a row that end a tentative track [1, 30]
+      delete_misses_confirmed: 8     # misses in a row that end a confirmed track [1, 100]
+      max_coast_s: 1.0               # longest time without an update before deletion (s) [0.1, 10]
+    filter:
+      filter: kalman                 # tracking filter: one of kalman, kalman_ct, particle
+      accel_sigma: 1.0               # white acceleration noise (m/s^2/sqrt(s)) [0.01, 10]
+      turn_accel_sigma: 0.3          # white turn-rate noise (rad/s^2/sqrt(s)) [0.001, 5]
+      init_speed_sigma: 3.0          # prior std of a new track's speed (m/s) [0.1, 20]
+      max_speed: 12.0                # largest cyclist speed the particles allow (m/s) [1, 40]
+      n_particles: 400               # particle filter size [50, 20000]
+      ct_switch_updates: 4           # CV updates before the coordinated-turn UKF starts [2, 50]
+      heading_update: true           # use the geometric heading as a measurement
+      min_speed_for_heading: 1.0     # below it the heading is geometric (m/s) [0, 5]
+      half_wheelbase: 0.525          # lone wheel -> cyclist centre offset (m) [0.2, 1]
+      seed: 0                        # particle filter random seed [0, 2.14748e+09]
+    tracking:
+      gate_chi2: 13.8                # association gate, squared Mahalanobis distance [1, 100]
+      max_dt: 2.0                    # a longer gap between frames restarts tracking (s) [0.1, 60]
+      default_ego_speed: 0.0         # ego speed without odometry (m/s) [0, 70]
+    collision:
+      horizon_s: 3.0                 # prediction horizon (s) [0.5, 10]
+      path_dt: 0.1                   # time step of the predicted paths (s) [0.02, 1]
+      margin_m: 0.3                  # growth of the ego footprint (m) [0, 3]
+      n_samples: 200                 # motion hypotheses per cyclist [10, 10000]
+      maneuver_accel_sigma: 0.3      # per-hypothesis acceleration std (m/s^2) [0, 5]
+      maneuver_turn_sigma: 0.05      # per-hypothesis extra turn rate std (rad/s) [0, 1]
+      ttc_critical_s: 1.2            # CRITICAL when TTC <= this ... [0, 10]
+      p_critical: 0.5                # ... and probability >= this [0, 1]
+      ttc_warning_s: 2.6             # WARNING when TTC <= this ... [0, 10]
+      p_warning: 0.4                 # ... and probability >= this [0, 1]
+      ttc_caution_s: 3.0             # CAUTION when TTC <= this ... [0, 10]
+      p_caution: 0.15                # ... and probability >= this [0, 1]
+      raise_frames: 2                # frames in a row a higher level must hold [1, 20]
+      hold_s: 0.5                    # a shown level lasts at least this long (s) [0, 5]
+      p_hysteresis: 0.1              # probability slack that keeps a shown level [0, 0.5]
+      ttc_hysteresis_s: 0.3          # TTC slack that keeps a shown level (s) [0, 3]
+      seed: 0                        # random seed of the motion hypotheses [0, 2.14748e+09]
+    ego:
+      length: 4.7                    # ego vehicle length (m) [1, 20]
+      width: 1.8                     # ego vehicle width (m) [0.5, 4]
+      rear_overhang: 1.0             # rear bumper behind the rear axle (m) [0, 5]

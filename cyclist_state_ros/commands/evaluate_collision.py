@@ -1,0 +1,147 @@
+"""`cyclist-state evaluate collision`: cyclist state and collision warnings against ground truth.
+
+Sources of sequences: --synth N (scenes drawn by the renderer's scenario module,
+cyclist_state_ros.data.synth.scenarios, ground truth computed from them without rendering images)
+or --bags DIR (rosbag2 folders with /ground_truth/* topics, e.g. from `cyclist-state tdcb2bag`).
+Inputs to the predictor: --source gt (ground-truth wheel ellipses with pixel noise added and
+wheels below --min-visible dropped) or --source pipeline (wheel detector + ellipse fitter on the
+images; bags only).
+"""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+FILTER_CHOICES = ('kalman', 'kalman_ct', 'particle', 'both', 'all')
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    src = parser.add_mutually_exclusive_group(required=True)
+    src.add_argument('--bags', type=Path, help='folder of rosbag2 folders (or one bag) with '
+                     '/ground_truth/* topics')
+    src.add_argument('--synth', type=int, metavar='N', help='evaluate on N synthetic scenes')
+    parser.add_argument('--seed', type=int, default=0, help='first seed of the synthetic scenes')
+    parser.add_argument('--scenario', default='random',
+                        help="synthetic scenario name, 'random' (one drawn per seed) or "
+                             "'canonical' (N scenes of every named scenario)")
+    parser.add_argument('--frames', type=int, default=60, help='frames per synthetic scene')
+    parser.add_argument('--fps', type=float, default=10.0, help='frame rate of synthetic scenes')
+    parser.add_argument('--width', type=int, default=1024, help='synthetic image width (px)')
+    parser.add_argument('--height', type=int, default=512, help='synthetic image height (px)')
+    parser.add_argument('--source', choices=('gt', 'pipeline'), default='gt',
+                        help='ground-truth ellipses (with noise) or detector + fitter on images')
+    parser.add_argument('--filter', choices=FILTER_CHOICES, default='both',
+                        help="'both' = kalman and particle side by side; 'all' adds kalman_ct")
+    parser.add_argument('--pixel-noise', type=float, default=1.0,
+                        help='std (px) of the noise added to ground-truth ellipse parameters')
+    parser.add_argument('--min-visible', type=float, default=0.3,
+                        help='drop ground-truth wheels with a smaller visible fraction')
+    parser.add_argument('--params', type=Path, default=None,
+                        help='collision_predictor parameter YAML (default: the packaged one)')
+    parser.add_argument('--min-lead', type=float, default=1.0,
+                        help='lead time (s) a warning needs to count for recall_at_*_lead')
+    parser.add_argument('--json', type=Path, default=None, help='write the summary JSON here')
+
+
+def _build_sequences(args: argparse.Namespace):
+    import numpy as np
+
+    from cyclist_state_ros.data import collision_eval_data as data
+    rng = np.random.default_rng(args.seed + 7919)
+    if args.synth is not None:
+        if args.synth < 1:
+            raise ValueError(f'--synth must be >= 1, got {args.synth}')
+        if args.source == 'pipeline':
+            raise ValueError('--source pipeline needs images: render scenes with `cyclist-state '
+                             'synth`, pack them with `cyclist-state tdcb2bag` and pass --bags')
+        return data.synthetic_jobs(args.synth, args.seed, args.scenario, args.frames, args.fps,
+                                   args.width, args.height, args.pixel_noise, args.min_visible,
+                                   rng)
+    return data.bag_jobs(args.bags, args.source, args.pixel_noise, args.min_visible, rng)
+
+
+def run(args: argparse.Namespace) -> int:
+    import json
+    import math
+    import signal
+
+    from tqdm import tqdm
+
+    from cyclist_state_ros.core.collision_metrics import run_sequence, summarize
+    from cyclist_state_ros.core.predictor_params import load_predictor_params
+
+    if args.pixel_noise < 0:
+        raise ValueError(f'--pixel-noise must be >= 0, got {args.pixel_noise}')
+    if not 0.0 <= args.min_visible <= 1.0:
+        raise ValueError(f'--min-visible must be in [0, 1], got {args.min_visible}')
+    filters = {'both': ['kalman', 'particle'], 'all': ['kalman', 'kalman_ct', 'particle']}.get(
+        args.filter, [args.filter])
+    base = load_predictor_params(args.params)
+    jobs = _build_sequences(args)
+    interrupted = False
+
+    def stop(*_):
+        nonlocal interrupted
+        interrupted = True
+
+    previous = signal.signal(signal.SIGINT, stop)
+    results = {name: [] for name in filters}
+    skipped: list[str] = []
+    try:
+        for job in tqdm(jobs, desc='sequences', unit='seq', total=len(jobs)):
+            if interrupted:
+                break
+            try:
+                seq = job()
+            except data_errors() as exc:
+                skipped.append(str(exc))
+                continue
+            for name in filters:
+                tracker_params, collision_params = base.with_filter(name)
+                results[name].append(run_sequence(seq, tracker_params, collision_params,
+                                                  should_stop=lambda: interrupted))
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    summary = {name: summarize(res, args.min_lead) for name, res in results.items()}
+    out = summary[filters[0]] if len(filters) == 1 else dict(summary)
+    meta = {'source': args.source, 'pixel_noise_px': args.pixel_noise,
+            'min_visible': args.min_visible, 'interrupted': interrupted, 'skipped': skipped}
+    if args.synth is not None:
+        meta.update(synth=args.synth, seed=args.seed, scenario=args.scenario,
+                    frames=args.frames, fps=args.fps)
+    else:
+        meta.update(bags=str(args.bags))
+    out = {**out, 'run': meta} if len(filters) == 1 else {**out, 'run': meta}
+
+    keys = ['sequences', 'recall', f'recall_at_{args.min_lead:g}s_lead', 'recall_at_1.5s_lead',
+            'lead_time_median_s', 'lead_time_min_s', 'false_alarm_rate',
+            'cyclist_false_alarm_rate', 'position_error_0s_median_m',
+            'position_error_1s_median_m', 'position_error_2s_median_m',
+            'heading_error_median_deg', 'speed_error_median_mps', 'ms_per_update']
+
+    def fmt(v):
+        if v is None:
+            return '-'
+        return f'{v:.3f}' if isinstance(v, float) and math.isfinite(v) else str(v)
+
+    print(f"{'metric':32s}" + ''.join(f'{n:>12s}' for n in filters))
+    for k in keys:
+        print(f'{k:32s}' + ''.join(f'{fmt(summary[n].get(k)):>12s}' for n in filters))
+    for n in filters:
+        if summary[n]['missed'] or summary[n]['false_alarms']:
+            print(f"{n}: missed/late {summary[n]['missed']}; false alarms "
+                  f"{summary[n]['false_alarms']}")
+    if skipped:
+        print(f'skipped {len(skipped)} sequence(s): ' + '; '.join(skipped[:5]))
+    if interrupted:
+        print('interrupted: the summary covers the sequences finished so far')
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(out, indent=2, allow_nan=False, default=str))
+        print(f'wrote {args.json}')
+    return 130 if interrupted else 0
+
+
+def data_errors() -> tuple[type[BaseException], ...]:
+    from cyclist_state_ros.data.collision_eval_data import SequenceUnusable
+    return (SequenceUnusable,)

@@ -1,0 +1,283 @@
+"""Sequences for `cyclist-state evaluate collision`: synthetic scenes or bags -> EvalSequence.
+
+Synthetic: scenes come from the renderer's scenario module (sample_scene: the same draws
+`cyclist-state synth` renders); their ground truth (SequenceTruth, the shared format) is computed
+here from the scene geometry without rendering images: each wheel is the tyre's outer circle,
+projected exactly (CameraModel.project_circle); its visible fraction counts only the image border
+(the renderer's own truth also counts occlusion by riders and other cyclists).
+Bags: /ground_truth/ellipses (with the wheel labels), /ground_truth/states, /ground_truth/collisions,
+/vehicle/odometry and /camera/camera_info; or the wheel detector + ellipse fitter on
+/camera/image_raw for --source pipeline.
+Ground-truth ellipses are fed with Gaussian noise on every parameter (angle noise scaled by the
+semi-major axis) so the evaluation is not of a noiseless oracle.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from cyclist_state_ros.core.camera import CameraModel, camera_to_tdcb_json, tdcb_default_camera
+from cyclist_state_ros.core.collision_metrics import EvalFrame, EvalSequence, TrueCyclist
+from cyclist_state_ros.core.ego import EgoVehicle
+from cyclist_state_ros.core.ellipse import ellipse_points
+from cyclist_state_ros.core.tracking import FrameInput
+from cyclist_state_ros.core.types import Ellipse, WHEEL_FRONT, WHEEL_REAR
+from cyclist_state_ros.data.groundtruth import (CollisionTruth, CyclistTruth, EgoTruth, FrameTruth,
+                                                SequenceTruth, WheelTruth)
+
+
+class SequenceUnusable(ValueError):
+    """A sequence the evaluation cannot use (no ground truth, no scene for the seed); named."""
+
+
+def noisy_ellipse(e: Ellipse, sigma_px: float, rng: np.random.Generator) -> Ellipse:
+    if sigma_px <= 0:
+        return e
+    n = rng.normal(0.0, sigma_px, 5)
+    return Ellipse(e.center_x + n[0], e.center_y + n[1], max(e.semi_major + n[2], 0.5),
+                   max(e.semi_minor + n[3], 0.5), e.angle + n[4] / max(e.semi_major, 1.0))
+
+
+def _visible_fraction(e: Ellipse, camera: CameraModel, n: int = 64) -> float:
+    pts = ellipse_points(e, n)
+    inside = ((pts[:, 0] >= 0) & (pts[:, 0] <= camera.width - 1) & (pts[:, 1] >= 0)
+              & (pts[:, 1] <= camera.height - 1))
+    return float(inside.mean())
+
+
+def scene_truth(scene, camera: CameraModel) -> SequenceTruth:
+    """SequenceTruth of a renderer SceneSpec, computed from its geometry (no images)."""
+    from cyclist_state_ros.data.synth.geometry import world_to_base
+
+    times = scene.times
+    ex, ey, eyaw = scene.ego_motion.pose(times)
+    frames = [FrameTruth(frame=k, time=float(t),
+                         ego=EgoTruth(x=float(ex[k]), y=float(ey[k]), yaw=float(eyaw[k]),
+                                      speed=scene.ego_motion.speed,
+                                      yaw_rate=scene.ego_motion.yaw_rate))
+              for k, t in enumerate(times)]
+    collisions = []
+    for spec in scene.cyclists:
+        st = spec.motion.state(times)
+        rear, front = spec.motion.contacts(times)
+        mid_b = world_to_base(np.stack([st['x'], st['y']], -1), ex, ey, eyaw)
+        vel = np.stack([st['vx'], st['vy']], -1)
+        c, s = np.cos(eyaw), np.sin(eyaw)
+        vel_b = np.stack([c * vel[:, 0] + s * vel[:, 1], -s * vel[:, 0] + c * vel[:, 1]], -1)
+        rear_b = world_to_base(rear, ex, ey, eyaw)
+        front_b = world_to_base(front, ex, ey, eyaw)
+        heading_b = st['heading'] - eyaw
+        r = spec.bike.wheel_diameter / 2
+        for k in range(len(times)):
+            frames[k].cyclists.append(CyclistTruth(
+                trackid=spec.trackid, x=float(mid_b[k, 0]), y=float(mid_b[k, 1]),
+                vx=float(vel_b[k, 0]), vy=float(vel_b[k, 1]),
+                heading=float(math.atan2(math.sin(heading_b[k]), math.cos(heading_b[k]))),
+                speed=float(st['speed'][k]), wheel_diameter=spec.bike.wheel_diameter,
+                wheelbase=spec.bike.wheelbase))
+            for label, contact, direction in ((WHEEL_REAR, rear_b[k], heading_b[k]),
+                                              (WHEEL_FRONT, front_b[k],
+                                               heading_b[k] + st['steer'][k])):
+                normal = np.array([-math.sin(direction), math.cos(direction), 0.0])
+                e = camera.project_circle(np.array([contact[0], contact[1], r]), normal, r)
+                if e is None:
+                    continue
+                vis = _visible_fraction(e, camera)
+                if vis <= 0.0:
+                    continue
+                frames[k].wheels.append(WheelTruth(trackid=spec.trackid, wheel=label, ellipse=e,
+                                                   visible_fraction=vis))
+        t_col = spec.collision_time
+        collisions.append(CollisionTruth(
+            trackid=spec.trackid, collides=t_col is not None, time=t_col,
+            frame=None if t_col is None else int(math.ceil(t_col * scene.fps - 1e-9))))
+    ego = scene.ego_vehicle
+    return SequenceTruth(sequence=f'{scene.scenario}_{scene.seed}', scenario=scene.scenario,
+                         seed=scene.seed, fps=scene.fps, image_width=camera.width,
+                         image_height=camera.height, camera=camera_to_tdcb_json(camera),
+                         ego_vehicle={'length': ego.length, 'width': ego.width,
+                                      'rear_overhang': ego.rear_overhang},
+                         collisions=collisions, frames=frames)
+
+
+def truth_to_sequence(truth: SequenceTruth, camera: CameraModel, noise_px: float,
+                      min_visible: float, rng: np.random.Generator) -> EvalSequence:
+    """The predictor's view of a SequenceTruth: noisy ellipses of the visible-enough wheels."""
+    frames = []
+    for f in truth.frames:
+        wheels = [w for w in f.wheels if w.visible_fraction >= min_visible]
+        ellipses = [noisy_ellipse(w.ellipse, noise_px, rng) for w in wheels]
+        frames.append(EvalFrame(
+            time=f.time, frame=FrameInput(ellipses, np.array([w.wheel for w in wheels], int)),
+            ego_speed=f.ego.speed, ego_yaw_rate=f.ego.yaw_rate, ego_pose=(f.ego.x, f.ego.y,
+                                                                          f.ego.yaw),
+            cyclists=[TrueCyclist(c.trackid, c.x, c.y, c.heading, c.speed) for c in f.cyclists]))
+    ego = EgoVehicle(**truth.ego_vehicle)
+    return EvalSequence(name=truth.sequence, scenario=truth.scenario, camera=camera, ego=ego,
+                        frames=frames,
+                        collision_times={c.trackid: (c.time if c.collides else None)
+                                         for c in truth.collisions})
+
+
+def synthetic_jobs(n: int, seed: int, scenario: str, frames: int, fps: float, width: int,
+                   height: int, noise_px: float, min_visible: float,
+                   rng: np.random.Generator) -> list[Callable[[], EvalSequence]]:
+    """Lazy sequence builders (so the progress bar moves with the work)."""
+    from cyclist_state_ros.data.synth.scenarios import SCENARIOS, ScenarioError, sample_scene
+
+    camera = tdcb_default_camera(width, height)
+    if scenario == 'canonical':
+        plan = [(name, seed + i) for name in SCENARIOS for i in range(n)]
+    elif scenario == 'random' or scenario in SCENARIOS:
+        plan = [(scenario, seed + i) for i in range(n)]
+    else:
+        raise ValueError(f'unknown --scenario {scenario!r} (known: {", ".join(SCENARIOS)}, '
+                         'random, canonical)')
+    # One noise stream per sequence, so a sequence's input does not depend on the others.
+    seeds = rng.integers(0, 2 ** 31, size=len(plan))
+
+    def job(name: str, s: int, noise_seed: int) -> Callable[[], EvalSequence]:
+        def build() -> EvalSequence:
+            try:
+                scene = sample_scene(name, s, frames, fps, camera)
+            except ScenarioError as exc:
+                raise SequenceUnusable(f'{name} seed {s}: {exc}') from None
+            truth = scene_truth(scene, camera)
+            return truth_to_sequence(truth, camera, noise_px, min_visible,
+                                     np.random.default_rng(noise_seed))
+        return build
+
+    return [job(name, s, int(ns)) for (name, s), ns in zip(plan, seeds)]
+
+
+def _bag_folders(root: Path) -> list[Path]:
+    root = Path(root)
+    if not root.exists():
+        raise FileNotFoundError(f'{root}: bag folder not found')
+    if (root / 'metadata.yaml').is_file() or root.suffix == '.mcap':
+        return [root]
+    bags = sorted(p for p in root.iterdir()
+                  if (p / 'metadata.yaml').is_file() or p.suffix == '.mcap'
+                  or (p.is_dir() and any(p.glob('*.mcap'))))
+    if not bags:
+        raise FileNotFoundError(f'{root}: no rosbag2 folders or .mcap files in it')
+    return bags
+
+
+def bag_jobs(root: Path, source: str, noise_px: float, min_visible: float,
+             rng: np.random.Generator) -> list[Callable[[], EvalSequence]]:
+    bags = _bag_folders(root)
+    seeds = rng.integers(0, 2 ** 31, size=len(bags))
+    return [lambda b=b, s=int(s): bag_sequence(b, source, noise_px, min_visible,
+                                               np.random.default_rng(s))
+            for b, s in zip(bags, seeds)]
+
+
+def bag_sequence(bag: Path, source: str, noise_px: float, min_visible: float,
+                 rng: np.random.Generator) -> EvalSequence:
+    """One bag -> EvalSequence; ground truth from its /ground_truth/* topics."""
+    from cyclist_state_ros import conversions
+    from cyclist_state_ros.data.bag import BagReader
+    from cyclist_state_ros.data.tdcb_bag import (CAMERA_INFO_TOPIC, GT_COLLISIONS_TOPIC,
+                                                 GT_ELLIPSES_TOPIC, GT_STATES_TOPIC, IMAGE_TOPIC,
+                                                 ODOMETRY_TOPIC)
+
+    reader = BagReader(bag)
+    topics = [CAMERA_INFO_TOPIC, ODOMETRY_TOPIC, GT_STATES_TOPIC, GT_COLLISIONS_TOPIC,
+              GT_ELLIPSES_TOPIC if source == 'gt' else IMAGE_TOPIC]
+    counts = reader.count()
+    for t in (GT_STATES_TOPIC, GT_COLLISIONS_TOPIC, topics[-1]):
+        if not counts.get(t):
+            raise SequenceUnusable(f'{bag}: no {t} messages (needed for the evaluation)')
+    mount = tdcb_default_camera()
+    by_stamp: dict[int, dict] = {}
+    for m in reader.messages(topics):
+        msg = m.decode()
+        stamp = conversions.stamp_to_ns(msg.header.stamp)
+        by_stamp.setdefault(stamp, {})[m.topic] = msg
+    pipeline = _Pipeline() if source == 'pipeline' else None
+    stamps = sorted(s for s, d in by_stamp.items() if GT_STATES_TOPIC in d)
+    if not stamps:
+        raise SequenceUnusable(f'{bag}: no frames with ground-truth states')
+    t0 = stamps[0]
+    camera = None
+    frames = []
+    collision_times: dict[str, float | None] = {}
+    for stamp in stamps:
+        d = by_stamp[stamp]
+        t = (stamp - t0) * 1e-9
+        if CAMERA_INFO_TOPIC in d:
+            camera = conversions.camera_info_to_camera(
+                d[CAMERA_INFO_TOPIC], x=mount.x, y=mount.y, z=mount.z, yaw=mount.yaw,
+                pitch=mount.pitch, roll=mount.roll)
+        if camera is None:
+            continue
+        speed, yaw_rate, pose = 0.0, 0.0, (0.0, 0.0, 0.0)
+        if ODOMETRY_TOPIC in d:
+            odo = d[ODOMETRY_TOPIC]
+            speed, yaw_rate = conversions.odometry_to_ego_motion(odo)
+            q = odo.pose.pose.orientation
+            pose = (odo.pose.pose.position.x, odo.pose.pose.position.y,
+                    2.0 * math.atan2(q.z, q.w))
+        if source == 'gt':
+            wheels = [w for w in conversions.msg_to_ellipses(d[GT_ELLIPSES_TOPIC])
+                      if w.support >= min_visible]  # support carries the visible fraction
+            ellipses = [noisy_ellipse(w.ellipse, noise_px, rng) for w in wheels]
+            labels = np.array([w.wheel for w in wheels], int)
+        else:
+            if IMAGE_TOPIC not in d:
+                continue
+            ellipses, labels = pipeline(d[IMAGE_TOPIC])
+        truth = conversions.msg_to_states(d[GT_STATES_TOPIC])
+        for w in conversions.msg_to_warnings(d[GT_COLLISIONS_TOPIC]):
+            if math.isfinite(w.time_to_collision) and w.level > 0:
+                collision_times.setdefault(w.cyclist_id, t + w.time_to_collision)
+            else:
+                collision_times.setdefault(w.cyclist_id, None)
+        frames.append(EvalFrame(time=t, frame=FrameInput(ellipses, labels), ego_speed=speed,
+                                ego_yaw_rate=yaw_rate, ego_pose=pose,
+                                cyclists=[TrueCyclist(s.id, s.x, s.y, s.heading, s.speed)
+                                          for s in truth]))
+    if camera is None:
+        raise SequenceUnusable(f'{bag}: no {CAMERA_INFO_TOPIC} messages')
+    # A cyclist first listed as clear but later colliding: the collision wins.
+    return EvalSequence(name=Path(bag).name, scenario=_scenario_of(Path(bag).name),
+                        camera=camera, ego=EgoVehicle(), frames=frames,
+                        collision_times=collision_times)
+
+
+def _scenario_of(name: str) -> str:
+    from cyclist_state_ros.data.synth.scenarios import SCENARIOS
+    return next((s for s in sorted(SCENARIOS, key=len, reverse=True) if s in name), 'bag')
+
+
+class _Pipeline:
+    """Wheel detector + ellipse fitter on one image message (the graph's first two stages)."""
+
+    def __init__(self) -> None:
+        try:
+            from cyclist_state_ros.core import ellipse_fit, wheel_detector
+        except ImportError as exc:
+            raise SequenceUnusable(f'--source pipeline: detector or fitter not available ({exc})')
+        self.ellipse_fit = ellipse_fit
+        self.detector = wheel_detector.load_default_detector() if hasattr(
+            wheel_detector, 'load_default_detector') else None
+        if self.detector is None:
+            raise SequenceUnusable('--source pipeline: the wheel detector module has no '
+                                   'load_default_detector(); pipeline evaluation pending')
+
+    def __call__(self, image_msg) -> tuple[list[Ellipse], np.ndarray]:
+        from cyclist_state_ros.nodes.common import image_msg_to_array
+        image = image_msg_to_array(image_msg)
+        detections = self.detector(image)
+        ellipses, labels = [], []
+        for det in detections:
+            fit = self.ellipse_fit.fit_wheel_ellipse(image, det)
+            if fit is None:
+                continue
+            ellipses.append(fit.ellipse if hasattr(fit, 'ellipse') else fit)
+            labels.append(det.wheel)
+        return ellipses, np.array(labels, int)
