@@ -4,11 +4,14 @@ from pathlib import Path
 
 import pytest
 
+REPO_ROOT = Path(__file__).resolve().parents[1]
+
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 # One domain per pytest process so parallel runs (and CI beside a developer) never cross-talk.
 os.environ.setdefault('ROS_DOMAIN_ID', str(10 + os.getpid() % 90))
-
-REPO_ROOT = Path(__file__).resolve().parents[1]
+# Shared memory only, as the graph runs: no sockets at all, and 6 MB images arrive whole. Set
+# before any participant exists, since Fast DDS reads its profiles once per process.
+os.environ['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(REPO_ROOT / 'config' / 'fastdds_shm.xml')
 SHARED = REPO_ROOT.parent / 'shared'
 
 
