@@ -22,6 +22,7 @@
       ellipse_noise_px: 1.0          # std of each fitted ellipse parameter (px) [0.1, 10]
       pitch_sigma: 0.001             # std of the camera pitch to the road (rad) [0, 0.05]
       model_sigma: 0.05              # extra ground-point std for model error (m) [0, 1]
+      size_error_frames: 10.0        # frames the diameter prior's error is correlated over (variance factor) [1, 100]
       max_range: 60.0                # wheels farther than this are rejected (m) [5, 200]
       min_semi_major_px: 3.0         # smallest usable semi-major axis (px) [1, 50]
     pairing:

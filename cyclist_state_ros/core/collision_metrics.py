@@ -24,6 +24,8 @@ from cyclist_state_ros.core.types import LEVEL_WARNING
 from cyclist_state_ros.core.wheel_geometry import wrap_angle
 
 HORIZONS_S = (0.0, 1.0, 2.0)
+NEAR_RANGE_M = 20.0  # the errors are also reported for cyclists this close (monocular range error
+# grows with the square of the distance)
 
 
 @dataclass
@@ -72,6 +74,8 @@ class SequenceResult:
     cyclist_false_alarms: int = 0
     clear_cyclists: int = 0
     position_errors: dict[float, list[float]] = field(default_factory=dict)
+    # The true cyclist's distance from base_link's origin for each entry of position_errors.
+    position_ranges: dict[float, list[float]] = field(default_factory=dict)
     heading_errors_deg: list[float] = field(default_factory=list)
     speed_errors: list[float] = field(default_factory=list)
     update_ms: list[float] = field(default_factory=list)  # per frame, per cyclist
@@ -107,7 +111,8 @@ def run_sequence(seq: EvalSequence, tracker_params: TrackerParams,
     tracker = CyclistTracker(tracker_params)
     predictor = CollisionPredictor(seq.ego, collision_params)
     result = SequenceResult(name=seq.name, scenario=seq.scenario, collides=seq.collides,
-                            position_errors={h: [] for h in HORIZONS_S})
+                            position_errors={h: [] for h in HORIZONS_S},
+                            position_ranges={h: [] for h in HORIZONS_S})
     collisions = seq.collision_times
     first_warning: dict[str, float] = {}
     warned_clear: set[str] = set()
@@ -115,6 +120,7 @@ def run_sequence(seq: EvalSequence, tracker_params: TrackerParams,
     truth_world = [{c.trackid: _to_world(np.array([c.x, c.y]), f.ego_pose) for c in f.cyclists}
                    for f in seq.frames]
     times = np.array([f.time for f in seq.frames])
+    frame_dt = float(np.median(np.diff(times))) if len(times) > 1 else 0.1
     for k, f in enumerate(seq.frames):
         if should_stop is not None and should_stop():
             break
@@ -148,8 +154,8 @@ def run_sequence(seq: EvalSequence, tracker_params: TrackerParams,
             result.speed_errors.append(abs(s.speed - c.speed))
             for h in HORIZONS_S:
                 j = int(np.argmin(np.abs(times - (f.time + h))))
-                if abs(times[j] - (f.time + h)) > 0.5 / max(len(times), 1) + 1e-3 + 0.02:
-                    continue
+                if abs(times[j] - (f.time + h)) > 0.5 * frame_dt:
+                    continue  # no frame at that horizon (sequence ends)
                 future = truth_world[j].get(c.trackid)
                 if future is None:
                     continue
@@ -162,6 +168,7 @@ def run_sequence(seq: EvalSequence, tracker_params: TrackerParams,
                 else:
                     pred = np.array([s.x + s.vx * h, s.y + s.vy * h])
                 result.position_errors[h].append(float(np.linalg.norm(pred - true_xy)))
+                result.position_ranges[h].append(math.hypot(c.x, c.y))
     for trackid, t_col in collisions.items():
         if t_col is None:
             result.clear_cyclists += 1
@@ -202,6 +209,10 @@ def summarize(results: list[SequenceResult], min_lead_s: float = 1.0) -> dict:
         errs = [e for r in results for e in r.position_errors.get(h, [])]
         out[f'position_error_{h:g}s_median_m'] = _median(errs)
         out[f'position_error_{h:g}s_p90_m'] = float(np.percentile(errs, 90)) if errs else None
+        near = [e for r in results for e, d in zip(r.position_errors.get(h, []),
+                                                   r.position_ranges.get(h, []))
+                if d <= NEAR_RANGE_M]
+        out[f'position_error_{h:g}s_median_m_within_{NEAR_RANGE_M:g}m'] = _median(near)
     heading = [e for r in results for e in r.heading_errors_deg]
     speed = [e for r in results for e in r.speed_errors]
     ms = [m for r in results for m in r.update_ms]

@@ -44,6 +44,8 @@ PARAMETERS: list[ParamSpec] = [
     _p('geometry', 'ellipse_noise_px', 0.1, 10.0, 'std of each fitted ellipse parameter (px)'),
     _p('geometry', 'pitch_sigma', 0.0, 0.05, 'std of the camera pitch to the road (rad)'),
     _p('geometry', 'model_sigma', 0.0, 1.0, 'extra ground-point std for model error (m)'),
+    _p('geometry', 'size_error_frames', 1.0, 100.0,
+       "frames the diameter prior's error is correlated over (variance factor)"),
     _p('geometry', 'max_range', 5.0, 200.0, 'wheels farther than this are rejected (m)'),
     _p('geometry', 'min_semi_major_px', 1.0, 50.0, 'smallest usable semi-major axis (px)'),
     _p('pairing', 'wheelbase_min', 0.5, 2.0, 'plausible wheelbase on the ground, lower end (m)'),

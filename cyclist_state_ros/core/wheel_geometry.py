@@ -44,6 +44,9 @@ class WheelGeometryParams:
     pitch_sigma: float = 0.001
     # Extra ground-point std for model error (flat road assumption, tangent-point offset), m. 0-1.
     model_sigma: float = 0.05
+    # Frames over which the diameter prior's (per-bicycle, constant) error is correlated; its
+    # variance is multiplied by this. 1-100.
+    size_error_frames: float = 10.0
     # Wheels beyond this horizontal range from the camera are rejected as unusable, m. 5-200.
     max_range: float = 60.0
     # Smallest usable semi-major axis, px. 1-50.
@@ -199,7 +202,10 @@ def wheels_on_ground(ellipses: list[Ellipse], camera: CameraModel,
     horiz = np.linalg.norm(d_base[:, :2], axis=1)
     bearing_dir = d_base[:, :2] / np.maximum(horiz, 1e-12)[:, None]
     # Range error: diameter prior spread and the semi-major's pixel noise; across: centre noise.
-    rel_sigma = np.hypot(r_sigma / r_mean, sigma_px / safe[:, 2])
+    # The diameter prior's error is the same in every frame of one bicycle: inflate it so a
+    # filter averaging frames does not treat it as independent noise.
+    rel_sigma = np.hypot(r_sigma / r_mean * math.sqrt(params.size_error_frames),
+                         sigma_px / safe[:, 2])
     along_sigma = dist * horiz * rel_sigma
     across_sigma = dist * sigma_px / camera.fx
     across_dir = np.stack([-bearing_dir[:, 1], bearing_dir[:, 0]], axis=1)
@@ -225,13 +231,14 @@ def wheels_on_ground(ellipses: list[Ellipse], camera: CameraModel,
     # Heading cue: |n . d| = cos(elev) |sin(heading - bearing)|.
     ratio = s_minor / s_major
     cos_elev = horiz
-    sin_delta = np.clip(ratio / np.maximum(cos_elev, 1e-9), 0.0, 1.0)
-    delta = np.arcsin(sin_delta)
     ratio_sigma = sigma_px * np.sqrt(1.0 + ratio ** 2) / safe[:, 2]
-    # Linearised std, capped where d(ratio)/d(delta) vanishes (delta ~ 90 deg).
-    cos_delta = np.sqrt(np.maximum(1.0 - sin_delta ** 2, 0.0))
-    delta_sigma = np.minimum(ratio_sigma / np.maximum(cos_elev * cos_delta, 1e-9),
-                             np.sqrt(2.0 * ratio_sigma / np.maximum(cos_elev, 1e-9)))
+    # arcsin is flat near 90 deg and the ratio is capped at cos(elev), so a linearised std (and
+    # the point estimate) would be biased there: use the interval that ratio +- 1 std maps to.
+    ce = np.maximum(cos_elev, 1e-9)
+    delta_lo = np.arcsin(np.clip((ratio - ratio_sigma) / ce, 0.0, 1.0))
+    delta_hi = np.arcsin(np.clip((ratio + ratio_sigma) / ce, 0.0, 1.0))
+    delta = 0.5 * (delta_lo + delta_hi)
+    delta_sigma = np.maximum(0.5 * (delta_hi - delta_lo), 1e-3)
     bearing = np.arctan2(rel[:, 1], rel[:, 0])
 
     nan2 = np.full(2, np.nan)

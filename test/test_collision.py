@@ -1,0 +1,132 @@
+"""Path prediction, TTC, probability and warning hysteresis; the parameter file; the evaluation."""
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from collision_sim import crossing_clear, crossing_collision
+from cyclist_state_ros.core.collision import (CollisionParams, CollisionPredictor,
+                                              WarningHysteresis, ego_poses, first_inside,
+                                              predict_paths)
+from cyclist_state_ros.core.ego import EgoVehicle
+from cyclist_state_ros.core.predictor_params import (DEFAULT_PARAM_FILE, PARAMETERS,
+                                                     load_predictor_params)
+from cyclist_state_ros.core.tracking import CyclistTracker, MotionSamples, TrackerParams
+from cyclist_state_ros.core.types import LEVEL_CAUTION, LEVEL_CRITICAL, LEVEL_NONE, LEVEL_WARNING
+
+
+def test_ttc_of_a_crossing_point_is_exact():
+    ego = EgoVehicle()
+    times = CollisionParams().times
+    # Standing ego; a point 2 m right of the car's nose moving left at 2 m/s: enters |y| <= 0.9
+    # at t = (2 - 0.9) / 2 = 0.55 s.
+    motion = MotionSamples(np.array([[ego.x_front - 0.5, -2.0]]), np.array([math.pi / 2]),
+                           np.array([2.0]), np.zeros(1))
+    paths = predict_paths(motion, times)
+    t = first_inside(paths, ego_poses(0.0, 0.0, times), times, ego, 0.0)
+    assert t[0] == pytest.approx(0.6, abs=1e-9)  # first sample at or after 0.55 s
+    # The ego at 10 m/s: by 0.55 s its rear bumper is 4.5 m ahead of the point, which misses.
+    t_moving = first_inside(paths, ego_poses(10.0, 0.0, times), times, ego, 0.0)
+    assert math.isinf(t_moving[0])
+
+
+def test_braking_hypotheses_stop_instead_of_reversing():
+    motion = MotionSamples(np.zeros((1, 2)), np.zeros(1), np.array([2.0]), np.zeros(1))
+    path = predict_paths(motion, np.array([0.0, 1.0, 2.0, 3.0]), accel=np.array([-2.0]))
+    assert path[0, :, 0] == pytest.approx([0.0, 1.0, 1.0, 1.0])
+
+
+def test_hysteresis_raises_after_frames_and_holds():
+    params = CollisionParams(raise_frames=2, hold_s=0.5, p_hysteresis=0.1, ttc_hysteresis_s=0.3)
+    h = WarningHysteresis(params)
+    seq = [(0.0, 0.9, 2.0), (0.1, 0.9, 2.0), (0.2, 0.35, 2.0), (0.3, 0.1, math.inf),
+           (0.4, 0.1, math.inf), (0.5, 0.1, math.inf), (0.6, 0.1, math.inf), (0.9, 0.1, math.inf)]
+    levels = [h.update('a', t, p, ttc) for t, p, ttc in seq]
+    # Raised at the second frame; 0.35 is within the 0.1 slack of p_warning 0.4: kept; then
+    # no support from 0.3 s: held for 0.5 s, dropped at 0.8 s or later.
+    assert levels[:3] == [LEVEL_NONE, LEVEL_WARNING, LEVEL_WARNING]
+    assert levels[3:6] == [LEVEL_WARNING] * 3
+    assert levels[-1] == LEVEL_NONE
+
+
+def test_single_frame_spike_never_shows():
+    h = WarningHysteresis(CollisionParams(raise_frames=2))
+    levels = [h.update('a', 0.1 * k, p, 0.5) for k, p in enumerate([0.0, 0.99, 0.0, 0.0])]
+    assert max(levels) == LEVEL_NONE
+
+
+def run_scene(scene, filter_name='kalman'):
+    params = load_predictor_params()
+    tracker_params, collision_params = params.with_filter(filter_name)
+    tracker = CyclistTracker(tracker_params)
+    predictor = CollisionPredictor(scene.ego, collision_params)
+    levels = []
+    for f in scene.frames:
+        step = tracker.step(f.time, f.frame, scene.camera, scene.ego_speed, scene.ego_yaw_rate)
+        warnings = predictor.warnings(f.time, step.tracks, scene.ego_speed, scene.ego_yaw_rate)
+        levels.append((f.time, max((w.level for w in warnings), default=LEVEL_NONE), warnings))
+    return levels
+
+
+@pytest.mark.parametrize('filter_name', ['kalman', 'particle'])
+def test_collision_course_warns_early_and_clear_course_does_not(filter_name):
+    scene = crossing_collision(noise_px=1.0, seed=2)
+    levels = run_scene(scene, filter_name)
+    t_warn = next(t for t, lv, _ in levels if lv >= LEVEL_WARNING)
+    assert scene.collision_time - t_warn >= 1.0
+    assert any(lv == LEVEL_CRITICAL for _, lv, _ in levels)
+    clear = run_scene(crossing_clear(noise_px=1.0, seed=2), filter_name)
+    assert max(lv for _, lv, _ in clear) <= LEVEL_CAUTION
+
+
+def test_warning_fields():
+    levels = run_scene(crossing_collision(noise_px=1.0, seed=2))
+    _, _, warnings = next(x for x in levels if x[1] >= LEVEL_WARNING)
+    w = warnings[0]
+    assert 0.0 <= w.probability <= 1.0 and 0.0 <= w.time_to_collision <= 3.0
+    assert w.predicted_path.shape == (31, 2) and w.path_dt == pytest.approx(0.1)
+    assert w.distance > 0
+
+
+def test_param_file_lists_every_parameter_and_loads():
+    text = DEFAULT_PARAM_FILE.read_text()
+    for spec in PARAMETERS:
+        assert f'{spec.field}:' in text, spec.name
+    params = load_predictor_params()
+    assert params.collision.horizon_s == pytest.approx(3.0)
+
+
+def test_bad_param_files_name_the_problem(tmp_path):
+    bad = tmp_path / 'p.yaml'
+    bad.write_text('/**:\n  ros__parameters:\n    collision:\n      horizon_s: 99.0\n')
+    with pytest.raises(ValueError, match='horizon_s = 99.0 outside'):
+        load_predictor_params(bad)
+    bad.write_text('/**:\n  ros__parameters:\n    collision:\n      horizon: 2.0\n')
+    with pytest.raises(ValueError, match='collision.horizon'):
+        load_predictor_params(bad)
+    with pytest.raises(FileNotFoundError, match='not found'):
+        load_predictor_params(tmp_path / 'missing.yaml')
+
+
+def test_evaluate_collision_command_on_synthetic_scenes(tmp_path):
+    pytest.importorskip('cyclist_state_ros.data.synth.scenarios')
+    from cyclist_state_ros.cli import main
+    out = tmp_path / 'eval.json'
+    rc = main(['evaluate', 'collision', '--synth', '1', '--seed', '3', '--scenario',
+               'crossing_collision', '--filter', 'both', '--json', str(out)])
+    assert rc == 0
+    data = json.loads(out.read_text())
+    for block in ('kalman', 'particle'):
+        for key in ('recall', 'false_alarm_rate', 'lead_time_median_s', 'lead_time_min_s',
+                    'position_error_1s_median_m', 'heading_error_median_deg', 'ms_per_update'):
+            assert key in data[block]
+        assert data[block]['sequences'] == 1 and data[block]['collision_cyclists'] == 1
+
+
+def test_evaluate_collision_rejects_bad_arguments(tmp_path, capsys):
+    from cyclist_state_ros.cli import main
+    assert main(['evaluate', 'collision', '--bags', str(tmp_path / 'nope')]) == 2
+    assert 'not found' in capsys.readouterr().err
+    assert main(['evaluate', 'collision', '--synth', '2', '--pixel-noise', '-1']) == 2

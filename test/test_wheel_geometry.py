@@ -1,0 +1,162 @@
+"""Wheel ellipse -> ground point and heading cue, checked against CameraModel.project_circle."""
+import math
+
+import numpy as np
+import pytest
+
+from cyclist_state_ros.core.camera import tdcb_default_camera
+from cyclist_state_ros.core.cyclist_association import (PairingParams, associate, pair_wheels,
+                                                        TrackLife, TrackLifeParams)
+from cyclist_state_ros.core.types import Ellipse, WHEEL_FRONT, WHEEL_REAR, WHEEL_UNKNOWN
+from cyclist_state_ros.core.wheel_geometry import (WheelGeometryParams, wheels_on_ground,
+                                                   wrap_angle)
+
+CAM = tdcb_default_camera(1024, 512)
+# Exact prior (one diameter) so the size estimate has no prior error either.
+EXACT = WheelGeometryParams(wheel_diameter_min=0.7, wheel_diameter_max=0.7)
+
+
+def wheel(x, y, heading, radius=0.35, camera=CAM):
+    return camera.project_circle(np.array([x, y, radius]),
+                                 np.array([-math.sin(heading), math.cos(heading), 0.0]), radius)
+
+
+POSES = [(8.0, 0.0, 0.3), (15.0, 3.0, 1.57), (25.0, -5.0, 0.0), (6.0, -3.0, 2.5),
+         (40.0, 2.0, 1.0), (10.0, 4.0, -1.2), (12.0, -2.0, 0.8)]
+
+
+@pytest.mark.parametrize('x, y, heading', POSES)
+def test_both_estimates_find_the_wheel(x, y, heading):
+    w = wheels_on_ground([wheel(x, y, heading)], CAM, EXACT)
+    assert w.valid[0]
+    rng = math.hypot(x - CAM.x, y - CAM.y)
+    # Contact: the lowest image point is the tangent point, a few cm from the true contact.
+    assert np.linalg.norm(w.contact_xy[0] - (x, y)) < 0.05 + 0.002 * rng
+    # Size: first-order exact in radius / range.
+    assert np.linalg.norm(w.size_xy[0] - (x, y)) < 0.03 + 0.002 * rng
+    assert np.linalg.norm(w.xy[0] - (x, y)) < 0.05 + 0.002 * rng
+
+
+@pytest.mark.parametrize('x, y, heading', POSES)
+def test_heading_is_one_of_the_axis_ratio_candidates(x, y, heading):
+    w = wheels_on_ground([wheel(x, y, heading)], CAM, EXACT)
+    error = np.min(np.abs(wrap_angle(w.heading_candidates(0) - heading)))
+    assert math.degrees(error) < max(2.0, 3 * math.degrees(w.delta_sigma[0]))
+
+
+def test_covariance_is_honest_under_pixel_noise():
+    """Monte Carlo: the fused ground point's error matches its claimed covariance (NEES ~ 2)."""
+    rng = np.random.default_rng(1)
+    params = WheelGeometryParams(ellipse_noise_px=1.0, pitch_sigma=0.0)
+    truth = np.array([18.0, -2.0])
+    e = wheel(*truth, 1.2, radius=0.31)  # the prior's mean radius: no prior bias
+    nees = []
+    for _ in range(300):
+        n = rng.normal(0.0, 1.0, 5)
+        noisy = Ellipse(e.center_x + n[0], e.center_y + n[1], e.semi_major + n[2],
+                        e.semi_minor + n[3], e.angle + n[4] / e.semi_major)
+        w = wheels_on_ground([noisy], CAM, params)
+        d = w.xy[0] - truth
+        nees.append(d @ np.linalg.solve(w.cov[0], d))
+    assert 1.0 < np.mean(nees) < 3.5
+
+
+def test_range_uncertainty_grows_with_distance():
+    near = wheels_on_ground([wheel(8.0, 0.0, 1.5)], CAM)
+    far = wheels_on_ground([wheel(30.0, 0.0, 1.5)], CAM)
+    assert far.cov[0, 0, 0] > 4 * near.cov[0, 0, 0]
+
+
+@pytest.mark.parametrize('bad, reason', [
+    (Ellipse(float('nan'), 200.0, 10.0, 5.0, 0.0), 'non-finite'),
+    (Ellipse(500.0, 300.0, 1.0, 0.5, 0.0), 'degenerate'),
+    (Ellipse(500.0, 100.0, 10.0, 8.0, 0.0), 'horizon'),
+])
+def test_bad_ellipses_are_rejected_with_a_reason(bad, reason):
+    w = wheels_on_ground([bad, wheel(10.0, 0.0, 1.0)], CAM)
+    assert not w.valid[0] and reason in w.reason[0]
+    assert w.valid[1] and w.reason[1] == ''
+
+
+def test_empty_input():
+    w = wheels_on_ground([], CAM)
+    assert len(w) == 0 and pair_wheels(w) == []
+
+
+def bike(x, y, heading, wheelbase=1.05, labels=True):
+    u = np.array([math.cos(heading), math.sin(heading)])
+    front, rear = np.array([x, y]) + 0.5 * wheelbase * u, np.array([x, y]) - 0.5 * wheelbase * u
+    ell = [wheel(*front, heading), wheel(*rear, heading)]
+    lab = [WHEEL_FRONT, WHEEL_REAR] if labels else [WHEEL_UNKNOWN, WHEEL_UNKNOWN]
+    return ell, lab
+
+
+def test_pairing_two_cyclists_without_groups():
+    e1, l1 = bike(12.0, -3.0, 1.4)
+    e2, l2 = bike(14.0, 2.5, 0.2)
+    ellipses, labels = e1 + e2, l1 + l2
+    order = [2, 0, 3, 1]  # shuffled
+    w = wheels_on_ground([ellipses[i] for i in order], CAM, EXACT)
+    cyclists = pair_wheels(w, np.array([labels[i] for i in order]))
+    assert len(cyclists) == 2
+    centres = sorted(tuple(np.round(c.xy, 1)) for c in cyclists)
+    assert np.allclose(centres, [(12.0, -3.0), (14.0, 2.5)], atol=0.15)
+    for c in cyclists:
+        assert c.n_wheels == 2 and not c.heading_mod_pi
+        expected = 1.4 if c.xy[1] < 0 else 0.2
+        assert abs(wrap_angle(c.heading - expected)) < 0.25
+
+
+def test_unlabelled_pair_heading_is_known_modulo_pi():
+    e, _ = bike(10.0, -2.0, 1.5, labels=False)
+    w = wheels_on_ground(e, CAM, EXACT)
+    (c,) = pair_wheels(w, np.array([WHEEL_UNKNOWN, WHEEL_UNKNOWN]))
+    assert c.heading_mod_pi
+    diff = wrap_angle(2 * (c.heading - 1.5)) / 2
+    assert abs(diff) < 0.2
+
+
+def test_detector_groups_win_and_single_wheels_stay_single():
+    e1, l1 = bike(12.0, -3.0, 1.4)
+    lone = wheel(20.0, 4.0, 0.0)
+    w = wheels_on_ground(e1 + [lone], CAM, EXACT)
+    cyclists = pair_wheels(w, np.array(l1 + [WHEEL_FRONT]), np.array([7, 7, -1]))
+    assert sorted(c.n_wheels for c in cyclists) == [1, 2]
+    single = next(c for c in cyclists if c.n_wheels == 1)
+    assert single.single_wheel_label == WHEEL_FRONT
+    # A lone wheel's centre is half a wheelbase away in an unknown direction: wider covariance.
+    assert single.cov[0, 0] > single.single_wheel_cov[0, 0]
+
+
+def test_two_front_wheels_never_pair():
+    a = wheel(12.0, -3.0, 1.4)
+    b = wheel(12.0, -2.0, 1.4)
+    w = wheels_on_ground([a, b], CAM, EXACT)
+    assert len(pair_wheels(w, np.array([WHEEL_FRONT, WHEEL_FRONT]))) == 2
+
+
+def test_associate_respects_the_gate():
+    cost = np.array([[1.0, 50.0], [np.inf, 2.0], [3.0, np.inf]])
+    matches, rows, cols = associate(cost, gate=10.0)
+    assert sorted(matches) == [(0, 0), (1, 1)] and rows == [2] and cols == []
+
+
+def test_track_life_m_of_n():
+    life = TrackLife(TrackLifeParams(confirm_hits=3, confirm_window=5, delete_misses_confirmed=3))
+    for hit, t in [(True, 0.0), (False, 0.1), (True, 0.2)]:
+        life.record(hit, t)
+    assert life.status == 'tentative'
+    life.record(True, 0.3)
+    assert life.status == 'confirmed'
+    for t in (0.4, 0.5):
+        life.record(False, t)
+        assert not life.dead(t)
+    life.record(False, 0.6)
+    assert life.dead(0.6)
+
+
+def test_pairing_params_validate():
+    with pytest.raises(ValueError, match='wheelbase'):
+        PairingParams(wheelbase_min=1.5, wheelbase_max=1.0)
+    with pytest.raises(ValueError, match='diameter'):
+        WheelGeometryParams(wheel_diameter_min=0.8, wheel_diameter_max=0.6)
