@@ -165,3 +165,10 @@ def test_box_matching_with_ignored_truths():
     pr.add(m.true_positives, m.false_positives, m.false_negatives)
     assert pr.precision == pytest.approx(1 / 3) and pr.recall == pytest.approx(0.5)
     assert box_iou(gt[:1], gt[:1])[0, 0] == pytest.approx(1.0)
+
+
+def test_bad_weights_file_is_named(tmp_path):
+    bad = tmp_path / 'wheels.pt'
+    bad.write_bytes(b'garbage')
+    with pytest.raises(ValueError, match='wheels.pt: not a wheel detector weights file'):
+        WheelDetector(bad)
