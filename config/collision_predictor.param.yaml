@@ -31,6 +31,7 @@
       wheelbase_gate_sigma: 3.0      # pairing gate beyond the range (std) [1, 10]
       max_log_size_ratio: 0.4        # largest |log| ratio of paired wheel sizes [0.05, 2]
       single_wheel_extra_var: 0.3    # variance added for a lone wheel (m^2) [0, 1]
+      flip_sigma_fraction: 0.35      # pair vectors noisier than this fraction of their length count modulo pi [0.05, 2]
     life:
       confirm_hits: 3                # M: hits in the last N frames that confirm a track [1, 20]
       confirm_window: 5              # N of the M-of-N confirmation [1, 30]
@@ -40,7 +41,7 @@
     filter:
       filter: kalman                 # tracking filter: one of kalman, kalman_ct, particle
       accel_sigma: 1.0               # white acceleration noise (m/s^2/sqrt(s)) [0.01, 10]
-      turn_accel_sigma: 0.3          # white turn-rate noise (rad/s^2/sqrt(s)) [0.001, 5]
+      turn_accel_sigma: 0.1          # white turn-rate noise (rad/s^2/sqrt(s)) [0.001, 5]
       init_speed_sigma: 3.0          # prior std of a new track's speed (m/s) [0.1, 20]
       max_speed: 12.0                # largest cyclist speed the particles allow (m/s) [1, 40]
       n_particles: 400               # particle filter size [50, 20000]
@@ -70,6 +71,10 @@
       hold_s: 0.5                    # a shown level lasts at least this long (s) [0, 5]
       p_hysteresis: 0.1              # probability slack that keeps a shown level [0, 0.5]
       ttc_hysteresis_s: 0.3          # TTC slack that keeps a shown level (s) [0, 3]
+      turn_decay_s: 1.0              # time constant of a predicted turn's fading (s) [0.1, 100]
+      use_observed_acceleration: true  # carry the track's recent speed change over the horizon
+      max_observed_decel: 4.0        # clip of the observed deceleration (m/s^2) [0, 10]
+      max_observed_accel: 0.0        # clip of the observed acceleration (m/s^2) [0, 10]
       seed: 0                        # random seed of the motion hypotheses [0, 2.14748e+09]
     ego:
       length: 4.7                    # ego vehicle length (m) [1, 20]

@@ -41,6 +41,10 @@ class CollisionParams:
     hold_s: float = 0.5               # a shown level lasts at least this long, s. 0-5.
     p_hysteresis: float = 0.1         # a shown level stays while p >= threshold - this. 0-0.5.
     ttc_hysteresis_s: float = 0.3     # ... and TTC <= threshold + this, s. 0-3.
+    turn_decay_s: float = 1.0         # time constant of a predicted turn's fading, s. 0.1-100.
+    use_observed_acceleration: bool = True  # carry the track's recent speed change forward
+    max_observed_decel: float = 4.0   # clip of the observed deceleration, m/s^2. 0-10.
+    max_observed_accel: float = 0.0   # clip of the observed acceleration, m/s^2. 0-10.
     seed: int = 0                     # random seed of the hypotheses
 
     def __post_init__(self) -> None:
@@ -66,23 +70,34 @@ def ego_poses(speed: float, yaw_rate: float, times: np.ndarray) -> np.ndarray:
 
 
 def predict_paths(motion: MotionSamples, times: np.ndarray, accel: np.ndarray | None = None,
-                  extra_omega: np.ndarray | None = None) -> np.ndarray:
-    """(n, T, 2) positions of n motion hypotheses at times (constant accel, coordinated turn)."""
+                  extra_omega: np.ndarray | None = None, turn_decay_s: float = math.inf
+                  ) -> np.ndarray:
+    """(n, T, 2) positions of n motion hypotheses at times (ascending, from 0).
+
+    Speed changes by a constant acceleration until it would reverse (a braking cyclist stops);
+    the turn rate decays with time constant turn_decay_s (a turn does not last for ever).
+    """
     n = len(motion.speed)
     accel = np.zeros(n) if accel is None else accel
     omega = motion.omega + (0.0 if extra_omega is None else extra_omega)
-    t = times[None, :]
-    # Speed changes by accel until it would reverse; stopping cyclists stay stopped.
+    t = np.asarray(times, dtype=float)[None, :]
     speed0 = motion.speed[:, None]
     a = accel[:, None]
     t_stop = np.where(a < 0, speed0 / np.maximum(-a, 1e-9), np.inf)
     te = np.minimum(t, t_stop)
     distance = speed0 * te + 0.5 * a * te ** 2
-    # Turning over arc length: heading(t) = h0 + omega t; use the mean speed for the arc.
-    mean_speed = np.where(t > 0, distance / np.maximum(t, 1e-9), speed0)
-    xy, _ = ct_propagate(motion.xy[:, None, :], motion.heading[:, None], mean_speed,
-                         omega[:, None], t)
-    return xy
+    if math.isfinite(turn_decay_s):
+        turned = omega[:, None] * turn_decay_s * (1.0 - np.exp(-t / turn_decay_s))
+    else:
+        turned = omega[:, None] * t
+    heading = motion.heading[:, None] + turned
+    # Integrate the arc step by step at the mid-step heading (exact enough at 0.1 s steps).
+    step = np.diff(distance, axis=1)
+    mid = 0.5 * (heading[:, 1:] + heading[:, :-1])
+    xy = np.zeros((n, t.shape[1], 2))
+    xy[:, 1:, 0] = np.cumsum(step * np.cos(mid), axis=1)
+    xy[:, 1:, 1] = np.cumsum(step * np.sin(mid), axis=1)
+    return xy + motion.xy[:, None, :]
 
 
 def _to_ego_frames(paths: np.ndarray, poses: np.ndarray) -> np.ndarray:
@@ -116,11 +131,23 @@ def assess(track: Track, ego: EgoVehicle, ego_speed: float, ego_yaw_rate: float,
            params: CollisionParams, rng: np.random.Generator) -> Prediction:
     times = params.times
     poses = ego_poses(ego_speed, ego_yaw_rate, times)
-    mean_path = predict_paths(track.filter.mean_motion(), times)
     samples = track.filter.samples(params.n_samples, rng)
-    accel = rng.normal(0.0, params.maneuver_accel_sigma, params.n_samples)
+    # Observed braking (or speeding up) carries on over the horizon, with its uncertainty.
+    a_mean, a_sigma = track.acceleration()
+    if params.use_observed_acceleration and math.isfinite(a_sigma):
+        # Only a clear speed change moves the mean; a noisy one only widens the spread.
+        if abs(a_mean) < 3.0 * a_sigma:
+            a_mean = 0.0
+        a_mean = float(np.clip(a_mean, -params.max_observed_decel, params.max_observed_accel))
+    else:
+        a_mean, a_sigma = 0.0, 0.0
+    decay = params.turn_decay_s
+    mean_path = predict_paths(track.filter.mean_motion(), times, accel=np.array([a_mean]),
+                              turn_decay_s=decay)
+    accel = a_mean + rng.normal(0.0, math.hypot(params.maneuver_accel_sigma, a_sigma),
+                                params.n_samples)
     turn = rng.normal(0.0, params.maneuver_turn_sigma, params.n_samples)
-    sample_paths = predict_paths(samples, times, accel, turn)
+    sample_paths = predict_paths(samples, times, accel, turn, turn_decay_s=decay)
     ttc_samples = first_inside(sample_paths, poses, times, ego, params.margin_m)
     colliding = np.isfinite(ttc_samples)
     probability = float(colliding.mean())

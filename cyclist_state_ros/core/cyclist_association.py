@@ -33,6 +33,9 @@ class PairingParams:
     # Ground-point variance added for a single wheel: the cyclist's centre lies half a
     # wheelbase away along an unknown direction, m^2. 0-1.
     single_wheel_extra_var: float = 0.3
+    # A pair vector whose along-std exceeds this fraction of its length may be flipped: its
+    # heading then counts modulo pi (motion resolves it). 0.05-2.
+    flip_sigma_fraction: float = 0.35
 
     def __post_init__(self) -> None:
         if not 0 < self.wheelbase_min <= self.wheelbase_max:
@@ -124,6 +127,11 @@ def _measurement(wheels: WheelsOnGround, idx: list[int], labels: np.ndarray,
     perp = np.array([-vec[1], vec[0]]) / max(length, 1e-6)
     vec_heading = math.atan2(vec[1], vec[0])
     vec_sigma = min(math.sqrt(float(perp @ vec_cov @ perp)) / max(length, 1e-6), math.pi)
+    # Along the line of sight far away, range noise can exceed the wheelbase and flip the vector:
+    # its orientation is then not measured, only its axis.
+    along = vec / max(length, 1e-6)
+    if math.sqrt(float(along @ vec_cov @ along)) > params.flip_sigma_fraction * length:
+        mod_pi = True
     angles, sigmas = [vec_heading], [vec_sigma]
     for w in (i, j):
         cands = wheels.heading_candidates(w)

@@ -8,6 +8,7 @@ Velocities are over ground (ego motion removed), expressed in base_link axes.
 """
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass, field
 import math
 from typing import Protocol
@@ -34,7 +35,7 @@ class FilterParams:
 
     filter: str = 'kalman'            # one of FILTERS
     accel_sigma: float = 1.0          # white acceleration noise, m/s^2 / sqrt(s). 0.01-10.
-    turn_accel_sigma: float = 0.3     # CT: white turn-rate noise, rad/s^2 / sqrt(s). 0.001-5.
+    turn_accel_sigma: float = 0.1     # CT: white turn-rate noise, rad/s^2 / sqrt(s). 0.001-5.
     init_speed_sigma: float = 3.0     # prior std of a new track's speed, m/s. 0.1-20.
     max_speed: float = 12.0           # particle prior on speed is U(0, max_speed / 2), m/s. 1-40.
     n_particles: int = 400            # particle filter size. 50-20000.
@@ -591,10 +592,34 @@ class Track:
     filter: CyclistFilter
     life: TrackLife
     n_wheels: int = 0
+    # (time, filtered speed) after each update: the along-track acceleration (a braking cyclist)
+    # that the constant-velocity and turn models do not carry.
+    speed_history: deque = field(default_factory=lambda: deque(maxlen=8))
+    updates: int = 1
 
     @property
     def confirmed(self) -> bool:
         return self.life.status == CONFIRMED
+
+    def record_speed(self, time: float) -> None:
+        self.updates += 1
+        if self.updates <= 6:
+            return  # a new track's speed is still converging from its prior, not accelerating
+        mean, _ = self.filter.mean_cov()
+        self.speed_history.append((time, math.hypot(mean[2], mean[3])))
+
+    def acceleration(self, min_span_s: float = 0.3) -> tuple[float, float]:
+        """Least-squares slope of the recent speeds and its std (0, inf when too few)."""
+        if len(self.speed_history) < 4:
+            return 0.0, math.inf
+        t, v = np.array(self.speed_history).T
+        if t[-1] - t[0] < min_span_s:
+            return 0.0, math.inf
+        tc = t - t.mean()
+        slope = float(tc @ (v - v.mean()) / (tc @ tc))
+        resid = v - v.mean() - slope * tc
+        sigma = math.sqrt(max(resid @ resid / max(len(t) - 2, 1), 1e-4) / (tc @ tc))
+        return slope, sigma
 
 
 @dataclass
@@ -674,6 +699,7 @@ class CyclistTracker:
             self.tracks[r].filter.update(measurements[c])
             self.tracks[r].life.record(True, time)
             self.tracks[r].n_wheels = measurements[c].n_wheels
+            self.tracks[r].record_speed(time)
         for r in lost:
             self.tracks[r].life.record(False, time)
         self.tracks = [t for t in self.tracks if not t.life.dead(time)]

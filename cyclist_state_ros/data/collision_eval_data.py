@@ -258,26 +258,18 @@ class _Pipeline:
     """Wheel detector + ellipse fitter on one image message (the graph's first two stages)."""
 
     def __init__(self) -> None:
-        try:
-            from cyclist_state_ros.core import ellipse_fit, wheel_detector
-        except ImportError as exc:
-            raise SequenceUnusable(f'--source pipeline: detector or fitter not available ({exc})')
-        self.ellipse_fit = ellipse_fit
-        self.detector = wheel_detector.load_default_detector() if hasattr(
-            wheel_detector, 'load_default_detector') else None
-        if self.detector is None:
-            raise SequenceUnusable('--source pipeline: the wheel detector module has no '
-                                   'load_default_detector(); pipeline evaluation pending')
+        from cyclist_state_ros.core.ellipse_fit import fit_wheel_ellipses
+        from cyclist_state_ros.core.wheel_detector import WheelDetector
+        self.fit = fit_wheel_ellipses
+        self.detector = WheelDetector(None)  # the model shipped in the package
 
     def __call__(self, image_msg) -> tuple[list[Ellipse], np.ndarray]:
         from cyclist_state_ros.nodes.common import image_msg_to_array
         image = image_msg_to_array(image_msg)
-        detections = self.detector(image)
-        ellipses, labels = [], []
-        for det in detections:
-            fit = self.ellipse_fit.fit_wheel_ellipse(image, det)
-            if fit is None:
-                continue
-            ellipses.append(fit.ellipse if hasattr(fit, 'ellipse') else fit)
-            labels.append(det.wheel)
-        return ellipses, np.array(labels, int)
+        encoding = 'mono8' if image.ndim == 2 else 'bgr8'
+        detections = self.detector.detect(image, encoding)
+        fitted = self.fit(image, [(d.x_min, d.y_min, d.x_max, d.y_max) for d in detections],
+                          encoding=encoding)
+        # The fitter copies no label; the detection it came from has it.
+        return ([w.ellipse for w in fitted],
+                np.array([detections[w.detection_index].wheel for w in fitted], int))
