@@ -19,7 +19,7 @@ Steps, all vectorised over arcs and candidates:
    problem. Each arc's approximate geometric (Sampson) RMS distance to the fit must stay small.
 6. Validation: `support` = fraction of the ellipse perimeter (arc-length weighted samples) that has
    an edge pixel within 1 px whose gradient direction agrees with the ellipse normal (within about
-   30 degrees). Survivors are refined by refitting to all agreeing edge pixels near them.
+   34 degrees) with one polarity all round (inward or outward, whichever backs more). Survivors are refined by refitting to all agreeing edge pixels near them.
 7. Clustering: near-duplicate ellipses (center, axes, angle) keep only the best supported.
 
 Box mode (`fit_wheel_ellipse`) works on the box plus a margin, resized so that its longer side is
@@ -39,7 +39,7 @@ import numpy as np
 from cyclist_state_ros.core.types import Ellipse, WheelDetection, WheelEllipse
 
 ENCODINGS = ('mono8', 'bgr8', 'rgb8')
-_N_BINS = 8                       # gradient-orientation bins (mod pi) for validation
+_N_BINS = 16                      # gradient-direction bins (over 2 pi) for validation
 _MIN_HIGH_THRESHOLD = 24.0        # Canny high threshold floor (Sobel units): no edges from noise
 _STRAIGHTNESS_MIN = 0.04          # convexity |offset| / box area below this: a straight segment
 
@@ -81,6 +81,14 @@ class EllipseFitParams:
 
     def __post_init__(self) -> None:
         self.validate()
+
+    @classmethod
+    def full_image(cls, **overrides) -> 'EllipseFitParams':
+        """Defaults for whole-image detection of complete ellipses (the benchmark protocol): an
+        ellipse must be backed along most of its perimeter, unlike a wheel crossed by a leg."""
+        values = {'min_support': 0.85}
+        values.update(overrides)
+        return cls(**values)
 
     def validate(self) -> None:
         for f in fields(self):
@@ -154,7 +162,7 @@ class _Edges:
     edges: np.ndarray          # uint8 0/1 Canny map
     dx: np.ndarray             # int16 Sobel derivatives
     dy: np.ndarray
-    orient_bin: np.ndarray     # int8 gradient orientation bin (mod pi) at every pixel
+    orient_bin: np.ndarray     # int8 gradient direction bin (over 2 pi) at every pixel
     support_maps: np.ndarray   # (N_BINS, H, W) bool: an edge of bin k-1..k+1 within 1 px
 
 
@@ -168,8 +176,8 @@ def _edges(gray: np.ndarray, params: EllipseFitParams) -> _Edges:
     high = max(float(np.percentile(magnitude, params.canny_percentile)), _MIN_HIGH_THRESHOLD)
     edges = cv2.Canny(dx, dy, 0.4 * high, high, L2gradient=True)
     edges = (edges > 0).astype(np.uint8)
-    phase = np.arctan2(fy, fx) % np.pi
-    orient_bin = (np.floor(phase * (_N_BINS / np.pi)).astype(np.int8)) % _N_BINS
+    phase = np.arctan2(fy, fx) % (2 * np.pi)
+    orient_bin = (np.floor(phase * (_N_BINS / (2 * np.pi))).astype(np.int8)) % _N_BINS
     kernel = np.ones((3, 3), np.uint8)
     per_bin = [((orient_bin == k) & (edges > 0)).astype(np.uint8) for k in range(_N_BINS)]
     maps = np.empty((_N_BINS,) + gray.shape, dtype=bool)
@@ -309,6 +317,24 @@ def _position_ok(arcs: _Arcs, combos: np.ndarray, tol: float) -> np.ndarray:
     return ok
 
 
+# Per quadrant: which bbox corners are the arc's ends toward the next (k+1) and previous (k-1)
+# quadrant, as (x column, y column) indices into (x_min, y_min, x_max, y_max).
+_END_TOWARD_NEXT = {0: (0, 1), 1: (0, 3), 2: (2, 3), 3: (2, 1)}
+_END_TOWARD_PREV = {0: (2, 3), 1: (2, 1), 2: (0, 1), 3: (0, 3)}
+
+
+def _gap_ok(arcs: _Arcs, ia: np.ndarray, ib: np.ndarray, qa: int, factor: float) -> np.ndarray:
+    """Arcs of consecutive quadrants qa, qa+1 of one ellipse meet at its extremal point: the gap
+    between their facing ends may be at most factor x (sum of their sizes) (occlusions)."""
+    cxa, cya = _END_TOWARD_NEXT[qa]
+    cxb, cyb = _END_TOWARD_PREV[(qa + 1) % 4]
+    b = arcs.bbox
+    gap = np.hypot(b[ia, cxa] - b[ib, cxb], b[ia, cya] - b[ib, cyb])
+    size_a = np.maximum(b[ia, 2] - b[ia, 0], b[ia, 3] - b[ia, 1])
+    size_b = np.maximum(b[ib, 2] - b[ib, 0], b[ib, 3] - b[ib, 1])
+    return gap <= factor * (size_a + size_b) + 2.0
+
+
 def _box_combos(arcs: _Arcs, params: EllipseFitParams, tol: float) -> np.ndarray:
     """Every set of <= 1 arc per quadrant (>= 2 arcs) among the longest per quadrant."""
     options = []
@@ -328,8 +354,10 @@ def _full_combos(arcs: _Arcs, params: EllipseFitParams, tol: float) -> np.ndarra
     for qa in range(4):
         qb = (qa + 1) % 4
         ia, ib = np.meshgrid(by_quad[qa], by_quad[qb], indexing='ij')
-        combos = np.full((ia.size, 4), -1)
-        combos[:, qa], combos[:, qb] = ia.ravel(), ib.ravel()
+        ia, ib = ia.ravel(), ib.ravel()
+        near = _gap_ok(arcs, ia, ib, qa, factor=0.5)
+        combos = np.full((int(near.sum()), 4), -1)
+        combos[:, qa], combos[:, qb] = ia[near], ib[near]
         combos = combos[_position_ok(arcs, combos, tol)]
         if len(combos):
             conic, ok = _fit(arcs, combos)
@@ -351,7 +379,7 @@ def _full_combos(arcs: _Arcs, params: EllipseFitParams, tol: float) -> np.ndarra
             combos = np.full((la.size, 4), -1)
             combos[:, qa], combos[:, qm], combos[:, qb] = la.ravel(), arc, rb.ravel()
             triplets.append(combos)
-    parts = [p for p in pair_sets if len(p)] + triplets
+    parts = triplets
     if not parts:
         return np.zeros((0, 4), int)
     combos = np.vstack(parts)
@@ -449,14 +477,20 @@ def _support(geo: np.ndarray, e: _Edges, n_samples: int = 96) -> tuple[np.ndarra
     xi = np.rint(px).astype(np.int64)
     yi = np.rint(py).astype(np.int64)
     visible = (xi >= 0) & (xi < w) & (yi >= 0) & (yi < h)
-    normal_bin = (np.floor((np.arctan2(ny, nx) % np.pi) * (_N_BINS / np.pi)).astype(np.int64)
-                  % _N_BINS)
-    hit = np.zeros_like(visible)
-    hit[visible] = e.support_maps[normal_bin[visible], yi[visible], xi[visible]]
+    normal_bin = (np.floor((np.arctan2(ny, nx) % (2 * np.pi)) * (_N_BINS / (2 * np.pi)))
+                  .astype(np.int64) % _N_BINS)
+    # Consistent gradient: one polarity all round (object darker or brighter than its
+    # surroundings), so the edge direction must follow the outward or the inward normal.
+    hit_out = np.zeros_like(visible)
+    hit_in = np.zeros_like(visible)
+    yv, xv, bv = yi[visible], xi[visible], normal_bin[visible]
+    hit_out[visible] = e.support_maps[bv, yv, xv]
+    hit_in[visible] = e.support_maps[(bv + _N_BINS // 2) % _N_BINS, yv, xv]
     total = weight.sum(axis=1)
     seen = (weight * visible).sum(axis=1)
+    backed = np.maximum((weight * hit_out).sum(axis=1), (weight * hit_in).sum(axis=1))
     with np.errstate(invalid='ignore', divide='ignore'):
-        support = np.where(seen > 0, (weight * hit).sum(axis=1) / seen, 0.0)
+        support = np.where(seen > 0, backed / seen, 0.0)
     return support, seen / total
 
 
@@ -611,7 +645,7 @@ def detect_ellipses(image: np.ndarray, params: EllipseFitParams | None = None,
                     encoding: str | None = None, min_semi_minor: float = 4.0
                     ) -> list[WheelEllipse]:
     """All ellipses in a whole image, best supported first (full-image mode)."""
-    params = params or EllipseFitParams()
+    params = params or EllipseFitParams.full_image()
     gray = to_gray(image, encoding)
     if gray.shape[0] < 8 or gray.shape[1] < 8:
         return []

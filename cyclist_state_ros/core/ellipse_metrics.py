@@ -6,10 +6,16 @@ Fornaciari et al. 2014): a detection matches a ground-truth ellipse when the ove
 default; each ground-truth ellipse matches at most one detection.
 
 Ground-truth files (`gt_<image file name>.txt`, e.g. `gt_002_0038.jpg.txt`): first line N, then N
-lines `xc yc a b theta`. Checked against ../shared/data/ellipse_bench: a and b are semi-axes in
-pixels (either may be the larger one) and theta is in radians from image +x toward image +y
-(y down), i.e. exactly the Ellipse convention, so the reader converts nothing except normalising
-(a >= b, angle in [0, pi)) through Ellipse itself.
+lines `xc yc a b theta`. Checked against ../shared/data/ellipse_bench (drawn over the images, and
+against three detectors' centres):
+- a and b are semi-axes in pixels (either may be the larger one); theta is in radians from image
+  +x toward image +y (y down), i.e. the Ellipse convention (normalised through Ellipse: a >= b,
+  angle in [0, pi)).
+- xc, yc are 1-based (MATLAB) pixel coordinates: the centres of all three detectors (ours and both
+  OpenCV ones, 0-based like every OpenCV/numpy coordinate) sit at gt - (1.0, 0.9) px on average
+  over the 20 matched ellipses. The reader therefore subtracts 1 (one_based=True, the default)
+  and the writer adds it back, so files stay in the benchmark's convention and Ellipse values are
+  0-based (pixel centres at integers) everywhere in the project.
 """
 from __future__ import annotations
 
@@ -161,8 +167,8 @@ def gt_file_name(image_name: str) -> str:
     return f'gt_{image_name}.txt'
 
 
-def read_gt_file(path: str | Path) -> list[Ellipse]:
-    """Ellipses of one gt_<image>.txt file (see the module docstring for the format)."""
+def read_gt_file(path: str | Path, one_based: bool = True) -> list[Ellipse]:
+    """Ellipses of one gt_<image>.txt file, in 0-based pixel coordinates (see module docstring)."""
     path = Path(path)
     lines = [ln.strip() for ln in path.read_text().splitlines()]
     lines = [ln for ln in lines if ln]
@@ -185,13 +191,16 @@ def read_gt_file(path: str | Path) -> list[Ellipse]:
                 math.isfinite(v) for v in (xc, yc, a, b, theta)):
             raise ValueError(f'{path}:{number}: expected "xc yc a b theta" with a, b > 0, '
                              f'got {line!r}')
-        ellipses.append(Ellipse(xc, yc, a, b, theta))
+        shift = 1.0 if one_based else 0.0
+        ellipses.append(Ellipse(xc - shift, yc - shift, a, b, theta))
     return ellipses
 
 
-def write_gt_file(path: str | Path, ellipses: Sequence[Ellipse]) -> None:
-    """Writes ellipses in the gt_<image>.txt format (a >= b, theta in [0, pi))."""
+def write_gt_file(path: str | Path, ellipses: Sequence[Ellipse], one_based: bool = True) -> None:
+    """Writes 0-based ellipses in the gt_<image>.txt format (1-based centres, a >= b, theta in
+    [0, pi)), the inverse of read_gt_file."""
+    shift = 1.0 if one_based else 0.0
     rows = [str(len(ellipses))]
-    rows += [f'{e.center_x:.4f} {e.center_y:.4f} {e.semi_major:.4f} {e.semi_minor:.4f} '
-             f'{e.angle:.6f}' for e in ellipses]
+    rows += [f'{e.center_x + shift:.4f} {e.center_y + shift:.4f} {e.semi_major:.4f} '
+             f'{e.semi_minor:.4f} {e.angle:.6f}' for e in ellipses]
     Path(path).write_text('\n'.join(rows) + '\n')

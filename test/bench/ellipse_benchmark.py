@@ -1,0 +1,245 @@
+"""Ellipse detection side by side, in one run on the same inputs: this project's arc-based detector
+against OpenCV's cv2.ximgproc.findEllipses (Jia et al. 2017) and cv2.ximgproc.EdgeDrawing
+(EDCircles) ellipse detection.
+
+Needs opencv-contrib-python-headless, which cannot share a venv with the project's
+opencv-python-headless: run it through test/bench/ellipse_benchmark.sh, which makes build/venv-bench
+from requirements-bench.txt and puts the project on PYTHONPATH.
+
+Datasets:
+- real: ../shared/data/ellipse_bench (images/ + gt/gt_<image>.txt), full-image mode for all three.
+- synthetic wheel crops: a detector-like box (margin + jitter) around each exactly known tyre
+  ellipse. Source `renderer`: sequences rendered by `cyclist-state synth` (ground truth through
+  data/groundtruth.py); source `wheels`: core/ellipse_synth.py wheel images. Every detector gets the
+  same crop (box + margin, resized as our box mode resizes it) and its best-scored ellipse counts.
+Scores: precision / recall / F at overlap 0.8 (area of intersection / union of the filled ellipses),
+ms per image or crop (median), as a table and optionally JSON.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+import sys
+import time
+
+import cv2
+import numpy as np
+from tqdm import tqdm
+
+from cyclist_state_ros.core.ellipse_fit import (EllipseFitParams, detect_ellipses,
+                                                fit_wheel_ellipse, to_gray)
+from cyclist_state_ros.core.ellipse_metrics import (DetectionEvaluation, gt_file_name,
+                                                    read_gt_file)
+from cyclist_state_ros.core.types import Ellipse
+
+DEFAULT_REAL = Path(__file__).resolve().parents[2] / '..' / 'shared' / 'data' / 'ellipse_bench'
+DETECTORS = ('ours', 'cv_findEllipses', 'cv_EdgeDrawing')
+
+
+def _require_contrib() -> None:
+    if not hasattr(cv2, 'ximgproc'):
+        sys.exit('cv2.ximgproc is missing: run this through test/bench/ellipse_benchmark.sh '
+                 '(opencv-contrib-python-headless in build/venv-bench)')
+
+
+def cv_find_ellipses(gray: np.ndarray) -> list[tuple[Ellipse, float]]:
+    """cv2.ximgproc.findEllipses rows are (x, y, a, b, score, angle rad); checked on the real set
+    (the header's 'radius, score' order is not what the binding returns)."""
+    rows = cv2.ximgproc.findEllipses(gray)
+    out = []
+    if rows is not None:
+        for x, y, a, b, score, angle in rows.reshape(-1, 6).astype(float):
+            if a > 0 and b > 0:
+                out.append((Ellipse(x, y, a, b, angle), score))
+    return sorted(out, key=lambda item: -item[1])
+
+
+def cv_edge_drawing(gray: np.ndarray) -> list[tuple[Ellipse, float]]:
+    """EdgeDrawing.detectEllipses rows are (x, y, r, a, b, angle deg): r > 0 for circles; for
+    ellipses a is along the angle (OpenCV's ed.py sample draws axes (r + a, r + b)). It gives no
+    score: larger ellipses first, as the best per crop."""
+    ed = cv2.ximgproc.createEdgeDrawing()
+    ed.detectEdges(gray)
+    rows = ed.detectEllipses()
+    out = []
+    if rows is not None:
+        for x, y, r, a, b, angle in rows.reshape(-1, 6).astype(float):
+            semi_1, semi_2 = (r, r) if r > 0 else (a, b)
+            if semi_1 > 0 and semi_2 > 0:
+                out.append((Ellipse(x, y, semi_1, semi_2, math.radians(angle)), semi_1 * semi_2))
+    return sorted(out, key=lambda item: -item[1])
+
+
+def ours_full(gray: np.ndarray) -> list[tuple[Ellipse, float]]:
+    return [(d.ellipse, d.support) for d in detect_ellipses(gray)]
+
+
+FULL = {'ours': ours_full, 'cv_findEllipses': cv_find_ellipses, 'cv_EdgeDrawing': cv_edge_drawing}
+
+
+def bench_real(root: Path) -> dict:
+    images = sorted(p for p in (root / 'images').iterdir() if p.is_file())
+    if not images:
+        raise SystemExit(f'{root / "images"}: no images')
+    evaluations = {name: DetectionEvaluation() for name in DETECTORS}
+    times: dict[str, list[float]] = {name: [] for name in DETECTORS}
+    for path in tqdm(images, desc='ellipse_bench', unit='image'):
+        image = cv2.imread(str(path), cv2.IMREAD_COLOR)
+        if image is None:
+            raise SystemExit(f'{path}: not a readable image')
+        truths = read_gt_file(root / 'gt' / gt_file_name(path.name))
+        gray = to_gray(image)
+        for name in DETECTORS:
+            start = time.perf_counter()
+            found = FULL[name](gray)
+            times[name].append(1000.0 * (time.perf_counter() - start))
+            evaluations[name].add_image([e for e, _ in found], truths)
+    return {name: _summary(evaluations[name], times[name], 'ms_per_image') for name in DETECTORS}
+
+
+def _summary(evaluation: DetectionEvaluation, times: list[float], time_key: str) -> dict:
+    main = evaluation.main
+    return {'precision': main.precision, 'recall': main.recall, 'f_measure': main.f_measure,
+            'n_gt': main.n_gt, 'n_detected': main.n_detected,
+            'n_true_positive': main.n_true_positive, time_key: float(np.median(times)),
+            f'{time_key}_mean': float(np.mean(times)), 'curve': evaluation.curve()}
+
+
+def _synthetic_wheel_crops(source: str, count: int, seed: int, synth_root: Path | None):
+    """Yields (image, box, true ellipse) for `count` wheels."""
+    rng = np.random.default_rng(seed)
+    if source == 'wheels':
+        from cyclist_state_ros.core.ellipse_synth import render_wheel
+        for _ in range(count):
+            wheel = render_wheel(rng, size=int(rng.uniform(16, 160)))
+            yield wheel.image, wheel.box, wheel.ellipse
+        return
+    yield from _renderer_crops(rng, count, synth_root)
+
+
+def _renderer_crops(rng: np.random.Generator, count: int, synth_root: Path | None):
+    """Wheels of `cyclist-state synth` sequences; boxes = ellipse bounds + margin + jitter."""
+    from cyclist_state_ros.core.ellipse import ellipse_bounding_box
+    from cyclist_state_ros.data.groundtruth import read_ground_truth
+    if synth_root is None or not synth_root.is_dir():
+        raise SystemExit('--synth-root DIR (output of `cyclist-state synth --out DIR`) is needed '
+                         'for --synthetic renderer')
+    produced = 0
+    for truth_path in sorted(synth_root.rglob('*.json')):
+        try:
+            truth = read_ground_truth(truth_path)
+        except (ValueError, KeyError, TypeError):
+            continue
+        for frame in truth.frames:
+            image_path = truth_path.parent / frame.image if hasattr(frame, 'image') else None
+            if image_path is None or not image_path.is_file():
+                continue
+            image = cv2.imread(str(image_path), cv2.IMREAD_COLOR)
+            for wheel in frame.wheels:
+                e = wheel.ellipse
+                x0, y0, x1, y1 = ellipse_bounding_box(e)
+                if y1 - y0 < 16 or x0 < 0 or y0 < 0 or x1 > image.shape[1] or y1 > image.shape[0]:
+                    continue
+                bw, bh = x1 - x0, y1 - y0
+                jit = rng.uniform(-0.08, 0.08, size=4) * np.array([bw, bh, bw, bh])
+                box = (x0 - 0.06 * bw + jit[0], y0 - 0.06 * bh + jit[1],
+                       x1 + 0.06 * bw + jit[2], y1 + 0.06 * bh + jit[3])
+                yield image, box, e
+                produced += 1
+                if produced >= count:
+                    return
+
+
+def _crop_like_ours(gray: np.ndarray, box, params: EllipseFitParams):
+    """The crop our box mode works on (box + margin, resized); (crop, x0, y0, scale)."""
+    x_min, y_min, x_max, y_max = box
+    bw, bh = x_max - x_min, y_max - y_min
+    mx, my = params.box_margin * bw, params.box_margin * bh
+    h, w = gray.shape
+    cx0, cy0 = max(0, int(math.floor(x_min - mx))), max(0, int(math.floor(y_min - my)))
+    cx1, cy1 = min(w, int(math.ceil(x_max + mx))), min(h, int(math.ceil(y_max + my)))
+    crop = gray[cy0:cy1, cx0:cx1]
+    scale = params.work_size / max(bw, bh)
+    crop = cv2.resize(crop, (max(4, round(crop.shape[1] * scale)),
+                             max(4, round(crop.shape[0] * scale))),
+                      interpolation=cv2.INTER_AREA if scale < 1 else cv2.INTER_LINEAR)
+    return crop, cx0, cy0, crop.shape[1] / (cx1 - cx0)
+
+
+def bench_synthetic(source: str, count: int, seed: int, synth_root: Path | None) -> dict:
+    params = EllipseFitParams()
+    evaluations = {name: DetectionEvaluation() for name in DETECTORS}
+    times: dict[str, list[float]] = {name: [] for name in DETECTORS}
+    crops = _synthetic_wheel_crops(source, count, seed, synth_root)
+    for image, box, truth in tqdm(crops, total=count, desc=f'synthetic ({source})', unit='crop'):
+        gray = to_gray(image)
+        start = time.perf_counter()
+        fitted = fit_wheel_ellipse(gray, box, params)
+        times['ours'].append(1000.0 * (time.perf_counter() - start))
+        evaluations['ours'].add_image([fitted.ellipse] if fitted else [], [truth])
+        crop, x0, y0, scale = _crop_like_ours(gray, box, params)
+        for name in ('cv_findEllipses', 'cv_EdgeDrawing'):
+            start = time.perf_counter()
+            found = FULL[name](crop)
+            times[name].append(1000.0 * (time.perf_counter() - start))
+            best = []
+            if found:
+                e = found[0][0]
+                best = [Ellipse(e.center_x / scale + x0, e.center_y / scale + y0,
+                                e.semi_major / scale, e.semi_minor / scale, e.angle)]
+            evaluations[name].add_image(best, [truth])
+    return {name: _summary(evaluations[name], times[name], 'ms_per_crop') for name in DETECTORS}
+
+
+def _print_table(title: str, results: dict, time_key: str) -> None:
+    print(f'\n{title}')
+    print(f'{"detector":18s} {"P":>6s} {"R":>6s} {"F@0.8":>6s} {"n_gt":>5s} {"n_det":>6s} '
+          f'{time_key + " (median)":>22s}')
+    for name, r in results.items():
+        print(f'{name:18s} {r["precision"]:6.3f} {r["recall"]:6.3f} {r["f_measure"]:6.3f} '
+              f'{r["n_gt"]:5d} {r["n_detected"]:6d} {r[time_key]:22.2f}')
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--real', type=Path, default=DEFAULT_REAL.resolve(),
+                        help='ellipse_bench folder with images/ and gt/ (default: shared data)')
+    parser.add_argument('--synthetic', choices=('wheels', 'renderer', 'none'), default='wheels')
+    parser.add_argument('--synth-root', type=Path, default=None,
+                        help='output folder of `cyclist-state synth` (for --synthetic renderer)')
+    parser.add_argument('--crops', type=int, default=300, help='synthetic wheel crops')
+    parser.add_argument('--seed', type=int, default=0)
+    parser.add_argument('--json', type=Path, default=None, help='write all numbers here')
+    args = parser.parse_args(argv)
+    _require_contrib()
+    cv2.setNumThreads(1)
+    report = {'opencv': cv2.__version__}
+    if args.real:
+        if not (args.real / 'images').is_dir():
+            raise SystemExit(f'{args.real}: no images/ folder')
+        report['real'] = bench_real(args.real)
+        _print_table(f'real: {args.real} (full image)', report['real'], 'ms_per_image')
+    if args.synthetic != 'none':
+        report['synthetic'] = bench_synthetic(args.synthetic, args.crops, args.seed,
+                                              args.synth_root)
+        report['synthetic_source'] = args.synthetic
+        _print_table(f'synthetic wheel crops ({args.synthetic}, {args.crops}, seed {args.seed})',
+                     report['synthetic'], 'ms_per_crop')
+    if 'real' in report:
+        ours = report['real']['ours']['f_measure']
+        others = max(report['real'][n]['f_measure'] for n in DETECTORS[1:])
+        print(f'\nreal set: ours F {ours:.3f} vs best OpenCV F {others:.3f} '
+              f'({ours - others:+.3f})')
+    if args.json:
+        args.json.write_text(json.dumps(report, indent=2))
+    return 0
+
+
+if __name__ == '__main__':
+    try:
+        sys.exit(main())
+    except KeyboardInterrupt:
+        print('interrupted', file=sys.stderr)
+        sys.exit(130)
