@@ -117,6 +117,8 @@ def run(args: argparse.Namespace) -> int:
             'lead_time_median_s', 'lead_time_min_s', 'false_alarm_rate',
             'cyclist_false_alarm_rate', 'position_error_0s_median_m',
             'position_error_1s_median_m', 'position_error_2s_median_m',
+            'position_error_0s_median_m_within_20m', 'position_error_1s_median_m_within_20m',
+            'position_error_2s_median_m_within_20m',
             'heading_error_median_deg', 'speed_error_median_mps', 'ms_per_update']
 
     def fmt(v):
@@ -124,13 +126,18 @@ def run(args: argparse.Namespace) -> int:
             return '-'
         return f'{v:.3f}' if isinstance(v, float) and math.isfinite(v) else str(v)
 
-    print(f"{'metric':32s}" + ''.join(f'{n:>12s}' for n in filters))
+    print(f"{'metric':40s}" + ''.join(f'{n:>12s}' for n in filters))
     for k in keys:
-        print(f'{k:32s}' + ''.join(f'{fmt(summary[n].get(k)):>12s}' for n in filters))
+        print(f'{k:40s}' + ''.join(f'{fmt(summary[n].get(k)):>12s}' for n in filters))
     for n in filters:
-        if summary[n]['missed'] or summary[n]['false_alarms']:
-            print(f"{n}: missed/late {summary[n]['missed']}; false alarms "
-                  f"{summary[n]['false_alarms']}")
+        if summary[n]['false_alarms']:
+            print(f"{n}: false alarms in {', '.join(summary[n]['false_alarms'])}")
+    for n in filters:
+        for role, st in sorted(summary[n]['per_collision_role'].items()):
+            print(f"{n}: {role}: warned {st['warned']}/{st['collisions']}, "
+                  f"{st[f'warned_{args.min_lead:g}s']} with >= {args.min_lead:g} s lead, "
+                  f"{st['warned_1.5s']} with >= 1.5 s; lead median "
+                  f"{fmt(st['lead_time_median_s'])} s, min {fmt(st['lead_time_min_s'])} s")
     if skipped:
         print(f'skipped {len(skipped)} sequence(s): ' + '; '.join(skipped[:5]))
     if interrupted:

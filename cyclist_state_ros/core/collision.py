@@ -141,17 +141,19 @@ def assess(track: Track, ego: EgoVehicle, ego_speed: float, ego_yaw_rate: float,
         a_mean = float(np.clip(a_mean, -params.max_observed_decel, params.max_observed_accel))
     else:
         a_mean, a_sigma = 0.0, 0.0
-    decay = params.turn_decay_s
-    mean_path = predict_paths(track.filter.mean_motion(), times, accel=np.array([a_mean]),
-                              turn_decay_s=decay)
-    accel = a_mean + rng.normal(0.0, math.hypot(params.maneuver_accel_sigma, a_sigma),
-                                params.n_samples)
-    turn = rng.normal(0.0, params.maneuver_turn_sigma, params.n_samples)
-    sample_paths = predict_paths(samples, times, accel, turn, turn_decay_s=decay)
-    ttc_samples = first_inside(sample_paths, poses, times, ego, params.margin_m)
+    n = params.n_samples
+    accel = a_mean + rng.normal(0.0, math.hypot(params.maneuver_accel_sigma, a_sigma), n + 1)
+    turn = rng.normal(0.0, params.maneuver_turn_sigma, n + 1)
+    accel[0], turn[0] = a_mean, 0.0
+    # Row 0: the mean motion (the reported path); rows 1..n: the hypotheses.
+    mean = track.filter.mean_motion()
+    motion = MotionSamples(*(np.concatenate([getattr(mean, k), getattr(samples, k)])
+                             for k in ('xy', 'heading', 'speed', 'omega')))
+    paths = predict_paths(motion, times, accel, turn, turn_decay_s=params.turn_decay_s)
+    ttc_all = first_inside(paths, poses, times, ego, params.margin_m)
+    mean_path, ttc_samples, ttc_mean = paths[:1], ttc_all[1:], float(ttc_all[0])
     colliding = np.isfinite(ttc_samples)
     probability = float(colliding.mean())
-    ttc_mean = float(first_inside(mean_path, poses, times, ego, params.margin_m)[0])
     if math.isfinite(ttc_mean):
         ttc = ttc_mean
     elif colliding.any():

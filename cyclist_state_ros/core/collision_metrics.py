@@ -55,6 +55,7 @@ class EvalSequence:
     ego: EgoVehicle
     frames: list[EvalFrame]
     collision_times: dict[str, float | None]  # trackid -> first footprint entry (s) or None
+    roles: dict[str, str] = field(default_factory=dict)  # trackid -> scenario role, when known
 
     @property
     def collides(self) -> bool:
@@ -68,6 +69,7 @@ class SequenceResult:
     collides: bool
     # trackid -> lead time (s) of the first WARNING+ before the collision, None when never warned.
     lead_times: dict[str, float | None] = field(default_factory=dict)
+    roles: dict[str, str] = field(default_factory=dict)
     # Any WARNING+ while no cyclist of the sequence collides (the sequence-level false alarm).
     false_alarm: bool = False
     # Non-colliding true cyclists whose matched track reached WARNING+.
@@ -111,6 +113,7 @@ def run_sequence(seq: EvalSequence, tracker_params: TrackerParams,
     tracker = CyclistTracker(tracker_params)
     predictor = CollisionPredictor(seq.ego, collision_params)
     result = SequenceResult(name=seq.name, scenario=seq.scenario, collides=seq.collides,
+                            roles=dict(seq.roles),
                             position_errors={h: [] for h in HORIZONS_S},
                             position_ranges={h: [] for h in HORIZONS_S})
     collisions = seq.collision_times
@@ -237,4 +240,21 @@ def summarize(results: list[SequenceResult], min_lead_s: float = 1.0) -> dict:
                 s['warned'] += 1
                 s['lead_times_s'].append(round(lt, 2))
     out['per_scenario'] = per_scenario
+    # Colliding cyclists by the role they were drawn with (a multi scene mixes roles).
+    per_role: dict[str, dict] = {}
+    for r in results:
+        for tid, lt in r.lead_times.items():
+            s = per_role.setdefault(r.roles.get(tid, r.scenario),
+                                    {'collisions': 0, 'warned': 0, f'warned_{min_lead_s:g}s': 0,
+                                     'warned_1.5s': 0, 'lead_times_s': []})
+            s['collisions'] += 1
+            if lt is not None:
+                s['warned'] += 1
+                s[f'warned_{min_lead_s:g}s'] += int(lt >= min_lead_s)
+                s['warned_1.5s'] += int(lt >= 1.5)
+                s['lead_times_s'].append(round(lt, 2))
+    for s in per_role.values():
+        s['lead_time_median_s'] = _median(s['lead_times_s'])
+        s['lead_time_min_s'] = min(s['lead_times_s']) if s['lead_times_s'] else None
+    out['per_collision_role'] = per_role
     return out

@@ -135,10 +135,16 @@ def _measurement(wheels: WheelsOnGround, idx: list[int], labels: np.ndarray,
     angles, sigmas = [vec_heading], [vec_sigma]
     for w in (i, j):
         cands = wheels.heading_candidates(w)
-        k = _closest(cands, vec_heading, mod_pi)
-        angle = float(cands[k])
-        if mod_pi and abs(wrap_angle(angle - vec_heading)) > math.pi / 2:
-            angle = float(wrap_angle(angle + math.pi))  # same axis, vector's orientation
+        diff = wrap_angle(cands - vec_heading)
+        if mod_pi:
+            diff = wrap_angle(2.0 * diff) / 2.0
+        order = np.argsort(np.abs(diff))
+        gate = 2.5 * math.hypot(vec_sigma, float(wheels.delta_sigma[w]))
+        # Fuse the axis-ratio heading only when the pair vector picks one candidate clearly;
+        # otherwise a wrong pick would come out with the axis ratio's small std.
+        if abs(diff[order[0]]) > gate or abs(diff[order[1]]) < gate:
+            continue
+        angle = float(vec_heading + diff[order[0]])
         angles.append(angle)
         sigmas.append(float(wheels.delta_sigma[w]))
     heading, heading_sigma = _circular_mean(angles, sigmas)

@@ -25,7 +25,6 @@ import math
 import numpy as np
 
 from cyclist_state_ros.core.camera import CameraModel
-from cyclist_state_ros.core.ellipse import ellipse_lowest_point
 from cyclist_state_ros.core.types import Ellipse
 
 INCH = 0.0254
@@ -129,6 +128,23 @@ def _quadratic_forms(params: np.ndarray) -> np.ndarray:
     return rot @ inv_axes @ np.swapaxes(rot, 1, 2)
 
 
+def _lowest_points(params: np.ndarray) -> np.ndarray:
+    """(N, 5) ellipses -> (N, 2) image points of largest y (core.ellipse.ellipse_lowest_point,
+    vectorised: y(t) = cy + a s cos t + b c sin t is largest at t = atan2(b c, a s))."""
+    c, s = np.cos(params[:, 4]), np.sin(params[:, 4])
+    a, b = params[:, 2], params[:, 3]
+    t = np.arctan2(b * c, a * s)
+    x = params[:, 0] + a * c * np.cos(t) - b * s * np.sin(t)
+    y = params[:, 1] + np.sqrt((a * s) ** 2 + (b * c) ** 2)
+    return np.stack([x, y], axis=1)
+
+
+def _cross(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    # np.cross is slow on many tiny rows.
+    return np.stack([u[:, 1] * v[:, 2] - u[:, 2] * v[:, 1], u[:, 2] * v[:, 0] - u[:, 0] * v[:, 2],
+                     u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]], axis=1)
+
+
 def _information_fuse(xa: np.ndarray, pa: np.ndarray, xb: np.ndarray,
                       pb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     ia, ib = np.linalg.inv(pa), np.linalg.inv(pb)
@@ -156,7 +172,7 @@ def wheels_on_ground(ellipses: list[Ellipse], camera: CameraModel,
 
     sigma_px = params.ellipse_noise_px
     # (a) ground contact of the lowest image point, Jacobian by finite differences (one call).
-    lowest = np.array([ellipse_lowest_point(Ellipse(*row)) for row in safe]).reshape(-1, 2)
+    lowest = _lowest_points(safe)
     step = 0.5
     probe = np.concatenate([lowest, lowest + [step, 0.0], lowest + [0.0, step]])
     ground, hits = camera.pixel_to_plane(probe, 0.0)
@@ -181,7 +197,7 @@ def wheels_on_ground(ellipses: list[Ellipse], camera: CameraModel,
     up_opt = r_opt.T @ np.array([0.0, 0.0, 1.0])
     m = up_opt[None, :] - (d_opt @ up_opt)[:, None] * d_opt
     m /= np.linalg.norm(m, axis=1, keepdims=True)
-    m2 = np.cross(d_opt, m)
+    m2 = _cross(d_opt, m)
     # Pinhole Jacobian at unit range along the ray: du = fx / Z (dX - X/Z dZ), Z = d_z.
     xn, yn, dz = d_opt[:, 0] / d_opt[:, 2], d_opt[:, 1] / d_opt[:, 2], d_opt[:, 2]
     j1 = np.zeros((n, 2, 3))

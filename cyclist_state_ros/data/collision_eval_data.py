@@ -146,8 +146,10 @@ def synthetic_jobs(n: int, seed: int, scenario: str, frames: int, fps: float, wi
             except ScenarioError as exc:
                 raise SequenceUnusable(f'{name} seed {s}: {exc}') from None
             truth = scene_truth(scene, camera)
-            return truth_to_sequence(truth, camera, noise_px, min_visible,
-                                     np.random.default_rng(noise_seed))
+            seq = truth_to_sequence(truth, camera, noise_px, min_visible,
+                                    np.random.default_rng(noise_seed))
+            seq.roles = {c.trackid: c.role for c in scene.cyclists}
+            return seq
         return build
 
     return [job(name, s, int(ns)) for (name, s), ns in zip(plan, seeds)]
