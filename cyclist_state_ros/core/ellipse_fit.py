@@ -678,6 +678,17 @@ def _box_tuple(box) -> tuple[float, float, float, float]:
     return values
 
 
+def _work_scale(box_width: float, box_height: float, work_size: int) -> float:
+    """Resize factor of a box crop: longer side -> work_size, but a thin (edge-on) box keeps its
+    shorter side >= work_size / 3 so the sliver's two sides stay apart (longer side capped at
+    2.5 x work_size)."""
+    scale = work_size / max(box_width, box_height)
+    short = min(box_width, box_height)
+    if short * scale < work_size / 3.0:
+        scale = min(work_size / 3.0 / short, 2.5 * work_size / max(box_width, box_height))
+    return scale
+
+
 def fit_wheel_ellipse_detailed(image: np.ndarray, box, params: EllipseFitParams | None = None,
                                encoding: str | None = None) -> BoxFit:
     """The wheel's tyre ellipse in one box, or None with the reason (see module docstring).
@@ -703,7 +714,7 @@ def fit_wheel_ellipse_detailed(image: np.ndarray, box, params: EllipseFitParams 
         return BoxFit(None, 'box is outside the image (or leaves < 4 px of it)')
     crop = gray[cy0:cy1, cx0:cx1]
     # Resize so the box's longer side is about work_size px; never make the crop absurdly large.
-    scale = params.work_size / max(bw, bh)
+    scale = _work_scale(bw, bh, params.work_size)
     scale = min(scale, 2048.0 / max(crop.shape))
     if abs(scale - 1.0) > 1e-3:
         interp = cv2.INTER_AREA if scale < 1.0 else cv2.INTER_LINEAR

@@ -161,7 +161,8 @@ def _crop_like_ours(gray: np.ndarray, box, params: EllipseFitParams):
     cx0, cy0 = max(0, int(math.floor(x_min - mx))), max(0, int(math.floor(y_min - my)))
     cx1, cy1 = min(w, int(math.ceil(x_max + mx))), min(h, int(math.ceil(y_max + my)))
     crop = gray[cy0:cy1, cx0:cx1]
-    scale = params.work_size / max(bw, bh)
+    from cyclist_state_ros.core.ellipse_fit import _work_scale
+    scale = _work_scale(bw, bh, params.work_size)
     crop = cv2.resize(crop, (max(4, round(crop.shape[1] * scale)),
                              max(4, round(crop.shape[0] * scale))),
                       interpolation=cv2.INTER_AREA if scale < 1 else cv2.INTER_LINEAR)

@@ -1,0 +1,159 @@
+"""The arc-based ellipse fitter on images with exactly known ellipses, and on bad input."""
+import math
+
+import cv2
+import numpy as np
+import pytest
+
+from cyclist_state_ros.core.ellipse_fit import (EllipseFitParams, detect_ellipses,
+                                                fit_wheel_ellipse, fit_wheel_ellipse_detailed,
+                                                fit_wheel_ellipses, to_gray)
+from cyclist_state_ros.core.ellipse_metrics import ellipse_overlap, read_gt_file
+from cyclist_state_ros.core.ellipse_synth import render_wheel
+from cyclist_state_ros.core.types import Ellipse, WheelDetection
+
+
+def wheel(seed: int, **kwargs):
+    return render_wheel(np.random.default_rng(seed), **kwargs)
+
+
+def test_random_synthetic_wheels_are_fitted():
+    rng = np.random.default_rng(123)
+    hits = 0
+    n = 40
+    for _ in range(n):
+        w = render_wheel(rng, size=int(rng.uniform(16, 160)))
+        fitted = fit_wheel_ellipse(w.image, w.box)
+        hits += fitted is not None and ellipse_overlap(fitted.ellipse, w.ellipse) >= 0.8
+    # The benchmark measures the real rate (>= 0.95); this guards against regressions.
+    assert hits >= 0.85 * n
+
+
+def test_clean_wheel_is_accurate_and_well_supported():
+    w = wheel(1, size=120, axis_ratio=0.7, blur_px=0, occluder=False, noise_sigma=2)
+    fitted = fit_wheel_ellipse(w.image, w.box)
+    assert fitted is not None
+    assert ellipse_overlap(fitted.ellipse, w.ellipse) > 0.95
+    assert fitted.support > 0.8
+    assert 0.0 <= fitted.residual < 1.0
+
+
+def test_outer_tyre_contour_not_the_rim():
+    w = wheel(2, size=100, axis_ratio=0.9, blur_px=0, occluder=False, noise_sigma=2)
+    fitted = fit_wheel_ellipse(w.image, w.box)
+    assert fitted is not None
+    # The rim sits >= 8 % inside the tyre: choosing it would cost > 0.15 overlap.
+    assert ellipse_overlap(fitted.ellipse, w.ellipse) > 0.9
+    assert fitted.ellipse.semi_major == pytest.approx(w.ellipse.semi_major, rel=0.04)
+
+
+@pytest.mark.parametrize('seed, kwargs', [
+    (3, dict(size=120, axis_ratio=0.12, blur_px=0, occluder=False)),     # edge-on
+    (4, dict(size=18, axis_ratio=0.8, blur_px=0, occluder=False)),       # small: box ~20 px
+    (5, dict(size=100, axis_ratio=0.6, blur_px=5, occluder=False)),      # motion blur
+    (6, dict(size=100, axis_ratio=0.6, blur_px=0, occluder=True)),       # leg / frame across
+])
+def test_hard_wheels(seed, kwargs):
+    w = wheel(seed, **kwargs)
+    fitted = fit_wheel_ellipse(w.image, w.box)
+    assert fitted is not None
+    assert ellipse_overlap(fitted.ellipse, w.ellipse) >= 0.8
+
+
+def test_box_cutting_the_wheel_and_box_partly_outside_the_image():
+    w = wheel(7, size=100, axis_ratio=0.8, blur_px=0, occluder=False, noise_sigma=2)
+    x0, y0, x1, y1 = w.box
+    cut = (x0, y0, x1, y0 + 0.75 * (y1 - y0))              # the detector missed the bottom
+    fitted = fit_wheel_ellipse(w.image, cut)
+    assert fitted is not None and ellipse_overlap(fitted.ellipse, w.ellipse) >= 0.8
+    # Wheel half out of the frame: a sensible ellipse or None, never an error.
+    shifted = np.ascontiguousarray(w.image[:, int(w.ellipse.center_x):])
+    dx = int(w.ellipse.center_x)
+    result = fit_wheel_ellipse_detailed(shifted, (x0 - dx, y0, x1 - dx, y1))
+    if result.ellipse is not None:
+        assert result.ellipse.support <= 0.7                 # only half the perimeter is seen
+    else:
+        assert result.reason
+
+
+def test_encodings_give_the_same_answer():
+    w = wheel(8, size=80, axis_ratio=0.7, blur_px=0, occluder=False)
+    bgr = w.image
+    rgb = np.ascontiguousarray(bgr[:, :, ::-1])
+    mono = to_gray(bgr)
+    a = fit_wheel_ellipse(bgr, w.box)
+    b = fit_wheel_ellipse(rgb, w.box, encoding='rgb8')
+    c = fit_wheel_ellipse(mono, w.box)
+    d = fit_wheel_ellipse(mono[:, :, None], w.box, encoding='mono8')
+    assert a is not None and b is not None and c is not None and d is not None
+    for other in (b, c, d):
+        assert ellipse_overlap(a.ellipse, other.ellipse) > 0.98
+
+
+def test_bad_boxes_and_images():
+    w = wheel(9, size=60)
+    h, wd = w.image.shape[:2]
+    with pytest.raises(ValueError, match='x_max < x_min'):
+        fit_wheel_ellipse(w.image, (50, 10, 40, 30))
+    with pytest.raises(ValueError, match='non-finite'):
+        fit_wheel_ellipse(w.image, (float('nan'), 0, 10, 10))
+    with pytest.raises(ValueError, match='x_min, y_min, x_max, y_max'):
+        fit_wheel_ellipse(w.image, (1, 2, 3))
+    for box, why in [((10, 10, 10, 10), 'too small'),            # empty box
+                     ((20, 20, 21, 21), 'too small'),            # 1 x 1
+                     ((wd + 50, 0, wd + 90, 40), 'outside'),     # fully outside
+                     ((-90, -90, -50, -50), 'outside')]:
+        result = fit_wheel_ellipse_detailed(w.image, box)
+        assert result.ellipse is None and why in result.reason
+    uniform = np.full((120, 120, 3), 128, np.uint8)
+    assert fit_wheel_ellipse(uniform, (10, 10, 110, 110)) is None
+    assert detect_ellipses(uniform) == []
+    assert detect_ellipses(np.zeros((1, 1), np.uint8)) == []
+    with pytest.raises(ValueError, match='shape'):
+        fit_wheel_ellipse(np.zeros((10, 10, 4), np.uint8), (0, 0, 5, 5))
+    with pytest.raises(ValueError, match='dtype'):
+        fit_wheel_ellipse(np.zeros((10, 10), np.float32), (0, 0, 5, 5))
+    with pytest.raises(ValueError, match='encoding'):
+        fit_wheel_ellipse(np.zeros((10, 10), np.uint8), (0, 0, 5, 5), encoding='bgr8')
+
+
+def test_several_boxes_keep_their_index():
+    w = wheel(10, size=90, axis_ratio=0.7, blur_px=0, occluder=False)
+    boxes = [WheelDetection(-500, -500, -400, -400, 0.9),     # outside: no ellipse
+             WheelDetection(*w.box, score=0.8, wheel=2)]
+    out = fit_wheel_ellipses(w.image, boxes)
+    assert len(out) == 1 and out[0].detection_index == 1
+    assert ellipse_overlap(out[0].ellipse, w.ellipse) >= 0.8
+
+
+def test_parameters_are_range_checked():
+    with pytest.raises(ValueError, match='min_support'):
+        EllipseFitParams(min_support=1.5)
+    with pytest.raises(ValueError, match='work_size'):
+        EllipseFitParams(work_size=8)
+    assert set(EllipseFitParams.descriptions()) == set(EllipseFitParams.RANGES)
+
+
+def test_full_image_finds_drawn_ellipses():
+    image = np.full((240, 320), 200, np.uint8)
+    truths = [Ellipse(80, 80, 50, 30, 0.3), Ellipse(220, 150, 40, 40, 0.0),
+              Ellipse(230, 60, 30, 8, 2.0)]
+    for e in truths:
+        cv2.ellipse(image, (round(e.center_x * 16), round(e.center_y * 16)),
+                    (round(e.semi_major * 16), round(e.semi_minor * 16)), math.degrees(e.angle),
+                    0, 360, 60, -1, cv2.LINE_AA, 4)
+    found = detect_ellipses(image)
+    for t in truths:
+        assert max(ellipse_overlap(f.ellipse, t) for f in found) > 0.9
+    assert len(found) <= 4
+
+
+def test_real_benchmark_image(shared_data):
+    root = shared_data / 'ellipse_bench'
+    image = cv2.imread(str(root / 'images' / '193_0094.jpg'))
+    truths = read_gt_file(root / 'gt' / 'gt_193_0094.jpg.txt')
+    found = detect_ellipses(image)
+    balls = [t for t in truths if t.semi_major > 40]
+    assert len(balls) == 6
+    for t in balls:
+        assert max(ellipse_overlap(f.ellipse, t) for f in found) > 0.9
