@@ -1,0 +1,190 @@
+"""3D drawing primitives and their projection, clipping and rasterisation with cv2.
+
+A Primitive holds base_link 3D points; Renderer code projects it with the CameraModel and draws it
+with anti-aliased cv2 calls at sub-pixel precision (shift bits). The same rasteriser draws into
+boolean masks for occlusion ground truth and into the shadow mask (points moved onto the road).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from cyclist_state_ros.core.camera import CameraModel
+
+SHIFT = 4  # sub-pixel bits for cv2 drawing
+_SCALE = float(1 << SHIFT)
+NEAR = 0.3  # m: near clipping plane in front of the camera
+
+# Parts, for occlusion rules: what may hide a wheel's contour in the ground truth.
+TYRE, RIM, SPOKE, HUB, FRAME, RIDER, OBJECT = 'tyre', 'rim', 'spoke', 'hub', 'frame', 'rider', 'object'
+
+
+@dataclass
+class Primitive:
+    """kind: 'poly' (filled, contours may be holes), 'tube' (thick polyline), 'sphere' (disc)."""
+
+    kind: str
+    points: list[np.ndarray]  # poly: contours (N, 3); tube: one (N, 3) polyline; sphere: (1, 3)
+    color: tuple[int, int, int]
+    part: str = OBJECT
+    radius: float = 0.0  # m: tube half-width or sphere radius
+    min_px: float = 1.0  # thinnest drawn width in pixels (tubes)
+    casts_shadow: bool = True
+    wheel_key: tuple[int, int] | None = None  # (cyclist index, 0 rear / 1 front) for tyres
+    # Parts of one wheel share the hub's depth when sorted, drawn in `order` (spokes under tyre).
+    group: int | None = None
+    order: int = 0
+
+
+@dataclass
+class Projected:
+    """A primitive in pixels, ready to draw."""
+
+    kind: str
+    contours: list[np.ndarray]  # float (N, 2) pixels
+    color: tuple[int, int, int]
+    part: str
+    width_px: float
+    depth: float
+    bbox: tuple[float, float, float, float]
+    wheel_key: tuple[int, int] | None = None
+    owner: int = -1
+    group: int | None = None
+    order: int = 0
+
+
+def _clip_polygon_near(pc: np.ndarray, near: float) -> np.ndarray:
+    """Sutherland-Hodgman clip of a closed polygon (optical coords) against z >= near."""
+    inside = pc[:, 2] >= near
+    if inside.all():
+        return pc
+    if not inside.any():
+        return pc[:0]
+    out = []
+    n = len(pc)
+    for i in range(n):
+        a, b = pc[i], pc[(i + 1) % n]
+        ia, ib = a[2] >= near, b[2] >= near
+        if ia:
+            out.append(a)
+        if ia != ib:
+            t = (near - a[2]) / (b[2] - a[2])
+            out.append(a + t * (b - a))
+    return np.array(out)
+
+
+def _clip_polyline_near(pc: np.ndarray, near: float) -> list[np.ndarray]:
+    """Split an open polyline (optical coords) into the pieces with z >= near."""
+    inside = pc[:, 2] >= near
+    if inside.all():
+        return [pc]
+    pieces, cur = [], []
+    for i in range(len(pc)):
+        if inside[i]:
+            cur.append(pc[i])
+        if i + 1 < len(pc) and inside[i] != inside[i + 1]:
+            a, b = pc[i], pc[i + 1]
+            t = (near - a[2]) / (b[2] - a[2])
+            cur.append(a + t * (b - a))
+            if not inside[i + 1]:
+                pieces.append(np.array(cur))
+                cur = []
+    if cur:
+        pieces.append(np.array(cur))
+    return [p for p in pieces if len(p) >= 2]
+
+
+def _to_pixels(camera: CameraModel, pc: np.ndarray) -> np.ndarray:
+    return np.stack([camera.fx * pc[:, 0] / pc[:, 2] + camera.cx,
+                     camera.fy * pc[:, 1] / pc[:, 2] + camera.cy], axis=1)
+
+
+def project_primitive(camera: CameraModel, prim: Primitive, owner: int = -1) -> Projected | None:
+    """Project and near-clip one primitive; None when nothing of it is in front of the camera."""
+    rot = camera.rotation_base_from_optical
+    pos = camera.position
+    if prim.kind == 'sphere':
+        pc = (prim.points[0].reshape(1, 3) - pos) @ rot
+        if pc[0, 2] < NEAR + prim.radius:
+            return None
+        uv = _to_pixels(camera, pc)[0]
+        r_px = camera.fx * prim.radius / pc[0, 2]
+        return Projected('sphere', [uv.reshape(1, 2)], prim.color, prim.part, r_px, float(pc[0, 2]),
+                         (uv[0] - r_px, uv[1] - r_px, uv[0] + r_px, uv[1] + r_px),
+                         prim.wheel_key, owner, prim.group, prim.order)
+    contours, depths = [], []
+    width_px = 0.0
+    for pts in prim.points:
+        pc = (pts - pos) @ rot
+        if prim.kind == 'poly':
+            pc = _clip_polygon_near(pc, NEAR)
+            if len(pc) >= 3:
+                contours.append(_to_pixels(camera, pc))
+                depths.append(pc[:, 2])
+        else:
+            for piece in _clip_polyline_near(pc, NEAR):
+                contours.append(_to_pixels(camera, piece))
+                depths.append(piece[:, 2])
+    if not contours:
+        return None
+    depth = float(np.mean(np.concatenate(depths)))
+    if prim.kind == 'tube':
+        width_px = max(2.0 * camera.fx * prim.radius / depth, prim.min_px)
+    allp = np.concatenate(contours)
+    pad = width_px / 2
+    bbox = (float(allp[:, 0].min() - pad), float(allp[:, 1].min() - pad),
+            float(allp[:, 0].max() + pad), float(allp[:, 1].max() + pad))
+    return Projected(prim.kind, contours, prim.color, prim.part, width_px, depth, bbox,
+                     prim.wheel_key, owner, prim.group, prim.order)
+
+
+def _fixed(pts: np.ndarray, offset: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:
+    p = (pts - np.asarray(offset)) * _SCALE
+    return np.clip(np.round(p), -2 ** 24, 2 ** 24).astype(np.int32)
+
+
+def rasterize(target: np.ndarray, proj: Projected, color=None, offset=(0.0, 0.0),
+              antialias: bool = True) -> None:
+    """Draw a projected primitive into an image or a uint8 mask (color given)."""
+    col = proj.color if color is None else color
+    line = cv2.LINE_AA if antialias else cv2.LINE_8
+    if proj.kind == 'poly':
+        cv2.fillPoly(target, [_fixed(c, offset) for c in proj.contours], col, line, SHIFT)
+    elif proj.kind == 'tube':
+        thickness = int(round(proj.width_px))
+        if thickness <= 1 and antialias:
+            cv2.polylines(target, [_fixed(c, offset) for c in proj.contours], False, col, 1,
+                          line, SHIFT)
+        else:
+            cv2.polylines(target, [_fixed(c, offset) for c in proj.contours], False, col,
+                          max(thickness, 1), line, SHIFT)
+    elif proj.kind == 'sphere':
+        center = _fixed(proj.contours[0], offset)[0]
+        r = int(round(proj.width_px * _SCALE))
+        if r >= 1:
+            cv2.circle(target, (int(center[0]), int(center[1])), r, col, -1, line, SHIFT)
+    else:
+        raise ValueError(f'unknown primitive kind {proj.kind!r}')
+
+
+@dataclass
+class DrawList:
+    """Projected primitives of one frame in drawing order (far objects first)."""
+
+    items: list[Projected] = field(default_factory=list)
+
+    def extend(self, projected: list[Projected]) -> None:
+        self.items.extend(projected)
+
+
+def bbox_intersects(a: tuple[float, float, float, float], b: tuple[float, float, float, float]) -> bool:
+    return a[0] <= b[2] and b[0] <= a[2] and a[1] <= b[3] and b[1] <= a[3]
+
+
+def circle_points(center: np.ndarray, e1: np.ndarray, e2: np.ndarray, radius: float,
+                  n: int, phase: float = 0.0) -> np.ndarray:
+    """(n, 3) points of the 3D circle center + r (cos t e1 + sin t e2)."""
+    t = phase + np.linspace(0.0, 2.0 * np.pi, n, endpoint=False)
+    return center + radius * (np.cos(t)[:, None] * e1 + np.sin(t)[:, None] * e2)

@@ -1,0 +1,458 @@
+"""Frame renderer: projects the 3D scene with the CameraModel, paints far to near, measures truth.
+
+Per frame: sky and skyline (or a real road photo), the road texture looked up per ground pixel,
+cast shadows, then static objects and cyclists sorted far to near (painter's algorithm; within an
+object its primitives far to near, the parts of a wheel together), then camera effects (exposure,
+white balance, gamma, motion blur, defocus, vignetting, sensor noise, JPEG artefacts).
+
+Ground truth from the same geometry:
+- each wheel's ellipse is CameraModel.project_circle of the tyre's outer 3D circle, exactly;
+- visible_fraction is the fraction (by image arc length) of that outer contour inside the image and
+  not covered by anything drawn later: other cyclists, static objects, and the tyre or rim of the
+  same bicycle's other wheel. The cyclist's own frame, spokes and rider do not count as occluders:
+  they are thin or in front of a small part only, and a wheel fitter must look past them;
+- a cyclist box is the extent of everything drawn for it (bicycle and rider), clipped to the image
+  (out_of_image when clipping cut it); occluded>10/40/80 from the fraction of its in-image
+  silhouette covered by later-drawn other objects.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from cyclist_state_ros.core.camera import CameraModel
+from cyclist_state_ros.core.ellipse import ellipse_bounding_box
+from cyclist_state_ros.core.types import Ellipse, WHEEL_FRONT, WHEEL_REAR
+from cyclist_state_ros.data.groundtruth import CyclistTruth, EgoTruth, FrameTruth, WheelTruth
+from cyclist_state_ros.data.synth.bicycle import BicyclePose, bicycle_primitives, circle_n_for
+from cyclist_state_ros.data.synth.geometry import world_to_base, world_to_road
+from cyclist_state_ros.data.synth.primitives import (RIM, TYRE, Primitive, Projected,
+                                                     bbox_intersects, project_primitive,
+                                                     rasterize)
+from cyclist_state_ros.data.synth.scenarios import SceneSpec
+from cyclist_state_ros.data.synth.scene import (Lighting, build_road_texture, build_sky_panorama,
+                                                build_static_scene, sample_lighting, smooth_noise)
+
+IMAGE_SUFFIXES = ('.jpg', '.jpeg', '.png', '.bmp')
+
+
+@dataclass
+class CyclistBox:
+    trackid: str
+    box: tuple[int, int, int, int]  # mincol, minrow, maxcol, maxrow (clipped, integer)
+    out_of_image: bool
+    occluded: float  # fraction of the in-image silhouette hidden by other objects
+
+
+@dataclass
+class RenderedFrame:
+    image: np.ndarray
+    truth: FrameTruth
+    boxes: list[CyclistBox]
+
+
+@dataclass
+class Effects:
+    gain: np.ndarray  # BGR
+    gamma: float
+    blur_length: float  # px, motion blur
+    blur_angle: float
+    defocus: float  # px sigma
+    noise_sigma: float
+    jpeg_quality: int | None
+    vignette: float
+
+
+def sample_effects(rng: np.random.Generator, lighting: Lighting, width: int) -> Effects:
+    scale = width / 2048.0
+    return Effects(gain=np.array(lighting.gain), gamma=lighting.gamma,
+                   blur_length=float(rng.uniform(0, 7) * scale if rng.random() < 0.5 else 0.0),
+                   blur_angle=float(rng.uniform(-0.3, 0.3) if rng.random() < 0.7
+                                    else rng.uniform(0, math.pi)),
+                   defocus=float(rng.uniform(0.0, 1.2) * max(scale, 0.5) if rng.random() < 0.4
+                                 else 0.0),
+                   noise_sigma=float(rng.uniform(1.0, 7.0)),
+                   jpeg_quality=int(rng.integers(35, 92)) if rng.random() < 0.5 else None,
+                   vignette=float(rng.uniform(0.0, 0.35)))
+
+
+def load_backgrounds(folder: Path) -> list[Path]:
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise FileNotFoundError(f'{folder}: backgrounds folder not found')
+    files = sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+    if not files:
+        raise ValueError(f'{folder}: no background images ({", ".join(IMAGE_SUFFIXES)})')
+    return files
+
+
+class SequenceRenderer:
+    """Renders the frames of one SceneSpec; all randomness comes from the given seed."""
+
+    def __init__(self, scene: SceneSpec, camera: CameraModel, seed: int,
+                 backgrounds: list[Path] | None = None) -> None:
+        self.scene = scene
+        self.camera = camera
+        rng = np.random.default_rng([seed, 7])
+        self.rng_frame_seed = int(rng.integers(2 ** 31))
+        self.lighting = sample_lighting(rng)
+        self.effects = sample_effects(rng, self.lighting, camera.width)
+        w, h = camera.width, camera.height
+        ego = scene.ego_motion
+        s_far = ego.speed * scene.duration + 160.0
+        self.s_range = (-25.0, s_far)
+        res = 0.03 if w >= 1800 else (0.045 if w >= 900 else 0.06)
+        self.texture = build_road_texture(rng, scene.road, self.s_range, resolution=res)
+        self.static = build_static_scene(rng, scene, self.lighting, (-10.0, s_far - 20.0))
+        # Ground pixels: base_link hit points of the rays (fixed while the camera rides along).
+        vv, uu = np.mgrid[0:h, 0:w].astype(np.float64)
+        pts, hits = camera.pixel_to_plane(np.stack([uu.ravel(), vv.ravel()], axis=1))
+        dist = np.hypot(pts[:, 0] - camera.x, pts[:, 1] - camera.y)
+        ground = hits & (dist < 400.0)
+        self.ground = ground.reshape(h, w)
+        self.ground_x = np.where(ground, pts[:, 0], 0.0).reshape(h, w).astype(np.float32)
+        self.ground_y = np.where(ground, pts[:, 1], 0.0).reshape(h, w).astype(np.float32)
+        fog_distance = float(rng.uniform(120, 400) if not self.lighting.overcast
+                             else rng.uniform(70, 200))
+        dist_img = np.where(ground, dist, 1e6).reshape(h, w)
+        self.haze = (1.0 - np.exp(-dist_img / fog_distance)).astype(np.float32)[:, :, None]
+        # Far texture from the blurred copy: texel footprint grows with distance.
+        self.far_weight = np.clip((dist_img - 15.0) / 40.0, 0, 1).astype(np.float32)[:, :, None]
+        # Horizon row at the image centre column.
+        horizon_rows = np.where(self.ground.any(axis=0), np.argmax(self.ground, axis=0), h)
+        self.horizon_row = float(np.median(horizon_rows))
+        yaw_total = abs(ego.yaw_rate) * scene.duration
+        self.pano_margin = int(camera.fx * (yaw_total + 0.05)) + 8
+        self.sky = build_sky_panorama(rng, w + 2 * self.pano_margin, h, self.horizon_row,
+                                      self.lighting)
+        self.haze_color = np.mean(self.sky[max(int(self.horizon_row) - 3, 0):
+                                           max(int(self.horizon_row), 1)], axis=(0, 1))
+        self.photo = None
+        if backgrounds:
+            self.photo = self._load_photo(rng, backgrounds)
+        self.noise = (rng.standard_normal((h + 32, w + 32, 3)) * self.effects.noise_sigma
+                      ).astype(np.float32)
+        yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+        r2 = ((xx - w / 2) / (w / 2)) ** 2 + ((yy - h / 2) / (h / 2)) ** 2
+        self.vignette = (1.0 - self.effects.vignette * r2 / 2.0)[:, :, None].astype(np.float32)
+        gamma = self.effects.gamma
+        self.luts = [np.clip(255.0 * (np.arange(256) / 255.0 * g) ** (1.0 / gamma), 0, 255
+                             ).astype(np.uint8) for g in self.effects.gain]
+        self.sun_dir = self.lighting.to_sun
+
+    # ------------------------------------------------------------ background
+
+    def _load_photo(self, rng: np.random.Generator, files: list[Path]) -> np.ndarray:
+        path = files[int(rng.integers(len(files)))]
+        img = cv2.imread(str(path), cv2.IMREAD_COLOR)
+        if img is None:
+            raise ValueError(f'{path}: not a readable background image')
+        if rng.random() < 0.5:
+            img = img[:, ::-1]
+        h, w = img.shape[:2]
+        aspect = self.camera.width / self.camera.height
+        cw = int(min(w, h * aspect) * rng.uniform(0.7, 1.0))
+        ch = int(cw / aspect)
+        x0 = int(rng.integers(0, max(w - cw, 0) + 1))
+        y0 = int(rng.integers(0, max(h - ch, 0) + 1))
+        crop = np.ascontiguousarray(img[y0:y0 + ch, x0:x0 + cw])
+        return cv2.resize(crop, (self.camera.width, self.camera.height),
+                          interpolation=cv2.INTER_AREA)
+
+    def _background(self, t: float, ex: float, ey: float, eyaw: float) -> np.ndarray:
+        cam = self.camera
+        w, h = cam.width, cam.height
+        if self.photo is not None:
+            # Slow zoom toward the horizon point: the road seems to come closer.
+            zoom = 1.0 + 0.012 * self.scene.ego_motion.speed * t
+            m = cv2.getRotationMatrix2D((cam.cx, self.horizon_row), 0.0, zoom)
+            return cv2.warpAffine(self.photo, m, (w, h), borderMode=cv2.BORDER_REFLECT)
+        col0 = int(round(self.pano_margin - cam.fx * eyaw))
+        col0 = int(np.clip(col0, 0, self.sky.shape[1] - w))
+        image = self.sky[:, col0:col0 + w].astype(np.float32)
+        c, s = math.cos(eyaw), math.sin(eyaw)
+        wx = ex + c * self.ground_x - s * self.ground_y
+        wy = ey + s * self.ground_x + c * self.ground_y
+        road_s, road_d = world_to_road(wx, wy, self.scene.road.curvature)
+        tex = self.texture
+        map_x = ((road_d - tex.d0) / tex.resolution).astype(np.float32)
+        map_y = ((road_s - tex.s0) / tex.resolution).astype(np.float32)
+        map_x[~self.ground] = -10
+        near = cv2.remap(tex.image, map_x, map_y, cv2.INTER_LINEAR,
+                         borderMode=cv2.BORDER_CONSTANT, borderValue=self.haze_color.tolist())
+        far = cv2.remap(tex.blurred, map_x, map_y, cv2.INTER_LINEAR,
+                        borderMode=cv2.BORDER_CONSTANT, borderValue=self.haze_color.tolist())
+        ground_img = near.astype(np.float32) * (1 - self.far_weight) \
+            + far.astype(np.float32) * self.far_weight
+        ground_img = ground_img * (1 - self.haze) + self.haze_color[None, None, :] * self.haze
+        g = self.ground
+        image[g] = ground_img[g]
+        return image
+
+    # ------------------------------------------------------------ objects
+
+    def _cyclist_primitives(self, t: float, ex: float, ey: float, eyaw: float
+                            ) -> tuple[list[list[Primitive]], list[list], list[dict]]:
+        cam = self.camera
+        prims_all, wheels_all, states = [], [], []
+        light = self.lighting.ambient + (1 - self.lighting.ambient) * 0.6
+        for k, cyc in enumerate(self.scene.cyclists):
+            st = cyc.motion.state(np.array([t]))
+            st = {key: float(v[0]) for key, v in st.items()}
+            rear, _front = cyc.motion.contacts(np.array([t]))
+            rear_b = world_to_base(rear, ex, ey, eyaw)[0]
+            mid_b = world_to_base(np.array([[st['x'], st['y']]]), ex, ey, eyaw)[0]
+            R = cyc.bike.wheel_diameter / 2
+            depth = max(float(np.hypot(mid_b[0] - cam.x, mid_b[1] - cam.y)), 0.5)
+            n = circle_n_for(cam.fx * R / depth)
+            wheel_angle = st['distance'] / R
+            pose = BicyclePose(rear_x=float(rear_b[0]), rear_y=float(rear_b[1]),
+                               heading=st['heading'] - eyaw, steer=st['steer'],
+                               wheel_angle=-wheel_angle,
+                               crank_angle=cyc.bike.crank_phase - wheel_angle * cyc.bike.gear_ratio)
+            spoke_detail = cam.fx * R / depth > 6.0
+            prims, wheels = bicycle_primitives(cyc.bike, pose, k, light, n, spoke_detail)
+            prims_all.append(prims)
+            wheels_all.append(wheels)
+            c, s = math.cos(eyaw), math.sin(eyaw)
+            states.append({'x': float(mid_b[0]), 'y': float(mid_b[1]),
+                           'vx': c * st['vx'] + s * st['vy'], 'vy': -s * st['vx'] + c * st['vy'],
+                           'heading': float(np.angle(np.exp(1j * (st['heading'] - eyaw)))),
+                           'speed': st['speed']})
+        return prims_all, wheels_all, states
+
+    def _static_to_base(self, ex: float, ey: float, eyaw: float) -> list[tuple[float, list]]:
+        out = []
+        c, s = math.cos(eyaw), math.sin(eyaw)
+        rot = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
+        off = np.array([ex, ey, 0.0])
+        for obj in self.static.objects:
+            cb = world_to_base(obj.center.reshape(1, 2), ex, ey, eyaw)[0]
+            if cb[0] < -15.0:
+                continue  # far behind the car
+            prims = []
+            for p in obj.primitives:
+                pts = [(q - off) @ rot.T for q in p.points]
+                prims.append(Primitive(p.kind, pts, p.color, p.part, p.radius, p.min_px,
+                                       p.casts_shadow))
+            out.append((float(np.hypot(cb[0] - self.camera.x, cb[1] - self.camera.y)), prims))
+        return out
+
+    def _shadow_of(self, prim: Primitive) -> Primitive:
+        sun = self.sun_dir
+        pts = []
+        for q in prim.points:
+            q = np.asarray(q, dtype=float)
+            pts.append(q - (q[:, 2:3] / sun[2]) * sun[None, :])
+        if prim.kind == 'tube' or prim.kind == 'sphere':
+            return Primitive('tube' if prim.kind == 'tube' else 'sphere', pts, (255,), prim.part,
+                             prim.radius)
+        return Primitive('poly', pts, (255,), prim.part)
+
+    # ------------------------------------------------------------ frame
+
+    def render(self, index: int) -> RenderedFrame:
+        scene, cam = self.scene, self.camera
+        w, h = cam.width, cam.height
+        t = index / scene.fps
+        ex_a, ey_a, eyaw_a = scene.ego_motion.pose(np.array([t]))
+        ex, ey, eyaw = float(ex_a[0]), float(ey_a[0]), float(eyaw_a[0])
+        frng = np.random.default_rng([self.rng_frame_seed, index])
+        image = self._background(t, ex, ey, eyaw)
+
+        cyc_prims, cyc_wheels, states = self._cyclist_primitives(t, ex, ey, eyaw)
+        objects: list[tuple[float, int, list[Primitive]]] = []
+        for dist, prims in self._static_to_base(ex, ey, eyaw):
+            objects.append((dist, -1, prims))
+        for k, prims in enumerate(cyc_prims):
+            st = states[k]
+            objects.append((float(np.hypot(st['x'] - cam.x, st['y'] - cam.y)), k, prims))
+        objects.sort(key=lambda o: -o[0])
+
+        # Cast shadows onto the ground (drawn before any object).
+        shadow = np.zeros((h, w), np.uint8)
+        for _dist, _owner, prims in objects:
+            for p in prims:
+                if p.casts_shadow:
+                    pr = project_primitive(cam, self._shadow_of(p))
+                    if pr is not None and bbox_intersects(pr.bbox, (0, 0, w, h)):
+                        rasterize(shadow, pr, color=255)
+        shadow_f = (shadow.astype(np.float32) / 255.0 * self.lighting.shadow_strength)
+        shadow_f *= self.ground
+        image *= (1.0 - shadow_f)[:, :, None]
+        image = np.clip(image, 0, 255).astype(np.uint8)
+
+        # Painter's algorithm.
+        order: list[Projected] = []
+        for _dist, owner, prims in objects:
+            projected = []
+            for p in prims:
+                pr = project_primitive(cam, p, owner)
+                if pr is not None and bbox_intersects(pr.bbox, (-w, -h, 2 * w, 2 * h)):
+                    projected.append(pr)
+            group_depth = {pr.group: pr.depth for pr in projected
+                           if pr.group is not None and pr.order == 3}
+            for pr in projected:
+                if pr.group is not None and pr.group in group_depth:
+                    pr.depth = group_depth[pr.group]
+            projected.sort(key=lambda pr: (-pr.depth, pr.order))
+            order.extend(projected)
+        for pr in order:
+            if bbox_intersects(pr.bbox, (0, 0, w, h)):
+                rasterize(image, pr)
+
+        truth_wheels = self._wheel_truth(order, cyc_wheels)
+        boxes = self._boxes(order)
+        cyclists = [CyclistTruth(trackid=c.trackid, x=st['x'], y=st['y'], vx=st['vx'],
+                                 vy=st['vy'], heading=st['heading'], speed=st['speed'],
+                                 wheel_diameter=c.bike.wheel_diameter, wheelbase=c.bike.wheelbase)
+                    for c, st in zip(scene.cyclists, states)]
+        ego = EgoTruth(x=ex, y=ey, yaw=eyaw, speed=scene.ego_motion.speed,
+                       yaw_rate=scene.ego_motion.yaw_rate)
+        image = self._camera_effects(image, frng)
+        truth = FrameTruth(frame=index, time=t, ego=ego, cyclists=cyclists, wheels=truth_wheels)
+        return RenderedFrame(image=image, truth=truth, boxes=boxes)
+
+    # ------------------------------------------------------------ truth
+
+    def _wheel_truth(self, order: list[Projected], cyc_wheels: list[list]) -> list[WheelTruth]:
+        cam = self.camera
+        w, h = cam.width, cam.height
+        position = {pr.wheel_key: i for i, pr in enumerate(order) if pr.wheel_key is not None}
+        out = []
+        for k, wheels in enumerate(cyc_wheels):
+            trackid = self.scene.cyclists[k].trackid
+            for wheel in wheels:
+                ellipse = cam.project_circle(wheel.center, wheel.normal, wheel.radius)
+                if ellipse is None:
+                    continue
+                x0, y0, x1, y1 = ellipse_bounding_box(ellipse)
+                if x1 < 0 or y1 < 0 or x0 > w - 1 or y0 > h - 1:
+                    continue
+                vis = self._visible_fraction(order, position.get(wheel.key), wheel, k)
+                out.append(WheelTruth(trackid=trackid,
+                                      wheel=WHEEL_REAR if wheel.key[1] == 0 else WHEEL_FRONT,
+                                      ellipse=ellipse, visible_fraction=vis))
+        return out
+
+    def _visible_fraction(self, order: list[Projected], pos: int | None, wheel, k: int) -> float:
+        cam = self.camera
+        w, h = cam.width, cam.height
+        uv, front = cam.project(wheel.contour)
+        if not front.all():
+            return 0.0
+        closed = np.vstack([uv, uv[:1]])
+        seg = np.hypot(*np.diff(closed, axis=0).T)
+        weight = 0.5 * (seg + np.roll(seg, 1))  # arc length around each contour point
+        inside = (uv[:, 0] >= 0) & (uv[:, 0] <= w - 1) & (uv[:, 1] >= 0) & (uv[:, 1] <= h - 1)
+        visible = inside.copy()
+        if pos is not None and inside.any():
+            x0 = int(max(math.floor(uv[inside, 0].min()) - 1, 0))
+            y0 = int(max(math.floor(uv[inside, 1].min()) - 1, 0))
+            x1 = int(min(math.ceil(uv[inside, 0].max()) + 2, w))
+            y1 = int(min(math.ceil(uv[inside, 1].max()) + 2, h))
+            roi = (x0, y0, x1, y1)
+            mask = np.zeros((y1 - y0, x1 - x0), np.uint8)
+            for pr in order[pos + 1:]:
+                own = pr.owner == k
+                if own and not (pr.part in (TYRE, RIM) and pr.group is not None
+                                and pr.group != wheel.key[1]):
+                    continue
+                if bbox_intersects(pr.bbox, roi):
+                    rasterize(mask, pr, color=255, offset=(x0, y0), antialias=False)
+            if mask.any():
+                px = np.clip(np.round(uv[:, 0]).astype(int) - x0, 0, mask.shape[1] - 1)
+                py = np.clip(np.round(uv[:, 1]).astype(int) - y0, 0, mask.shape[0] - 1)
+                visible &= mask[py, px] == 0
+        total = float(weight.sum())
+        return float(weight[visible].sum() / total) if total > 0 else 0.0
+
+    def _boxes(self, order: list[Projected]) -> list[CyclistBox]:
+        cam = self.camera
+        w, h = cam.width, cam.height
+        boxes = []
+        for k, cyc in enumerate(self.scene.cyclists):
+            idx = [i for i, pr in enumerate(order) if pr.owner == k]
+            if not idx:
+                continue
+            bbs = np.array([order[i].bbox for i in idx])
+            x0, y0 = bbs[:, 0].min(), bbs[:, 1].min()
+            x1, y1 = bbs[:, 2].max(), bbs[:, 3].max()
+            cx0, cy0 = max(x0, 0.0), max(y0, 0.0)
+            cx1, cy1 = min(x1, w - 1.0), min(y1, h - 1.0)
+            if cx1 - cx0 < 1.0 or cy1 - cy0 < 1.0:
+                continue
+            out_of_image = x0 < -0.5 or y0 < -0.5 or x1 > w - 0.5 or y1 > h - 0.5
+            bx0, by0 = int(math.floor(cx0)), int(math.floor(cy0))
+            bx1, by1 = int(math.ceil(cx1)), int(math.ceil(cy1))
+            roi = (bx0, by0, bx1 + 1, by1 + 1)
+            own = np.zeros((by1 - by0 + 1, bx1 - bx0 + 1), np.uint8)
+            occ = np.zeros_like(own)
+            last = idx[-1]
+            for i in idx:
+                rasterize(own, order[i], color=255, offset=(bx0, by0), antialias=False)
+            for pr in order[last + 1:]:
+                if pr.owner != k and bbox_intersects(pr.bbox, roi):
+                    rasterize(occ, pr, color=255, offset=(bx0, by0), antialias=False)
+            own_px = int(np.count_nonzero(own))
+            if own_px == 0:
+                continue
+            occluded = float(np.count_nonzero(own & occ)) / own_px
+            if occluded >= 0.999:
+                continue
+            boxes.append(CyclistBox(trackid=cyc.trackid, box=(bx0, by0, bx1, by1),
+                                    out_of_image=bool(out_of_image), occluded=occluded))
+        return boxes
+
+    # ------------------------------------------------------------ camera effects
+
+    def _camera_effects(self, image: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        eff = self.effects
+        h, w = image.shape[:2]
+        img = np.stack([cv2.LUT(image[:, :, c], self.luts[c]) for c in range(3)], axis=2)
+        if eff.blur_length >= 1.0:
+            n = int(math.ceil(eff.blur_length)) | 1
+            k = np.zeros((n, n), np.float32)
+            c = n // 2
+            dx, dy = math.cos(eff.blur_angle), math.sin(eff.blur_angle)
+            cv2.line(k, (int(round(c - dx * c)), int(round(c - dy * c))),
+                     (int(round(c + dx * c)), int(round(c + dy * c))), 1.0, 1, cv2.LINE_AA)
+            img = cv2.filter2D(img, -1, k / k.sum())
+        if eff.defocus > 0.3:
+            img = cv2.GaussianBlur(img, (0, 0), eff.defocus)
+        oy, ox = int(rng.integers(0, 32)), int(rng.integers(0, 32))
+        f = img.astype(np.float32) * self.vignette + self.noise[oy:oy + h, ox:ox + w]
+        img = np.clip(f, 0, 255).astype(np.uint8)
+        if eff.jpeg_quality is not None:
+            q = int(np.clip(eff.jpeg_quality + rng.integers(-5, 6), 20, 98))
+            ok, buf = cv2.imencode('.jpg', img, [cv2.IMWRITE_JPEG_QUALITY, q])
+            if ok:
+                img = cv2.imdecode(buf, cv2.IMREAD_COLOR)
+        return img
+
+
+def draw_ground_truth(image: np.ndarray, frame: RenderedFrame | FrameTruth,
+                      boxes: list[CyclistBox] | None = None) -> np.ndarray:
+    """Overlay: wheel ellipses (front green, rear magenta, thin when mostly hidden), boxes."""
+    truth = frame.truth if isinstance(frame, RenderedFrame) else frame
+    boxes = frame.boxes if isinstance(frame, RenderedFrame) else (boxes or [])
+    out = image.copy()
+    scale = max(image.shape[1] / 1024.0, 0.5)
+    for wt in truth.wheels:
+        e: Ellipse = wt.ellipse
+        color = (0, 255, 0) if wt.wheel == WHEEL_FRONT else (255, 0, 255)
+        thick = max(int(round(2 * scale)), 1) if wt.visible_fraction >= 0.5 else 1
+        cv2.ellipse(out, (int(round(e.center_x * 16)), int(round(e.center_y * 16))),
+                    (int(round(e.semi_major * 16)), int(round(e.semi_minor * 16))),
+                    math.degrees(e.angle), 0, 360, color, thick, cv2.LINE_AA, 4)
+    for b in boxes:
+        color = (0, 200, 255) if not b.out_of_image else (0, 120, 255)
+        cv2.rectangle(out, b.box[:2], b.box[2:], color, max(int(round(scale)), 1))
+        label = b.trackid[-3:] + (f' occ{b.occluded:.0%}' if b.occluded > 0.1 else '')
+        cv2.putText(out, label, (b.box[0], max(b.box[1] - 3, 10)), cv2.FONT_HERSHEY_SIMPLEX,
+                    0.4 * scale, color, 1, cv2.LINE_AA)
+    return out
