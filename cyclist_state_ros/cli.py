@@ -14,6 +14,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     'run': ('cyclist_state_ros.commands.run', 'run the node graph on a bag, echoing warnings'),
     'tdcb2bag': ('cyclist_state_ros.commands.tdcb2bag', 'pack a TDCB sequence into an MCAP bag'),
     'play': ('cyclist_state_ros.commands.play', 'publish a bag with its original timing'),
+    'synth': ('cyclist_state_ros.commands.synth', 'synthetic TDCB-layout sequences with ground truth'),
     'echo': ('cyclist_state_ros.commands.echo', 'show collision warnings as a driver display'),
     'bench': ('cyclist_state_ros.commands.bench', 'latency and throughput of the graph'),
     'evaluate': ('cyclist_state_ros.commands.evaluate', 'evaluate a stage or the whole graph'),
