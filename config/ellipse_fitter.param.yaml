@@ -12,7 +12,7 @@
     queue_size: 10                     # messages kept per input while unmatched [1, 100]
     slop_s: 0.005                      # largest stamp difference of a pair (s) [0, 1]
     fit:
-      canny_percentile: 80.0           # Canny high threshold = percentile of gradient magnitude [50, 99]
+      canny_percentile: 70.0           # Canny high threshold = percentile of gradient magnitude [50, 99]
       blur_sigma: 1.0                  # Gaussian blur before derivatives (working px) [0, 4]
       min_arc_length: 8                # shortest arc kept (working px) [3, 200]
       max_arc_residual: 1.2            # largest RMS distance of an arc from its ellipse (px) [0.3, 5]

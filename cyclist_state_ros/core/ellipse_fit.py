@@ -48,7 +48,7 @@ _STRAIGHTNESS_MIN = 0.04          # convexity |offset| / box area below this: a 
 class EllipseFitParams:
     """The detector's few parameters. RANGES gives each one's allowed (min, max)."""
 
-    canny_percentile: float = 80.0
+    canny_percentile: float = 70.0
     """Canny high threshold = this percentile of the gradient magnitude (low = 0.4 x high)."""
     blur_sigma: float = 1.0
     """Gaussian blur before the derivatives, px (of the working image)."""
@@ -86,7 +86,10 @@ class EllipseFitParams:
     def full_image(cls, **overrides) -> 'EllipseFitParams':
         """Defaults for whole-image detection of complete ellipses (the benchmark protocol): an
         ellipse must be backed along most of its perimeter, unlike a wheel crossed by a leg."""
-        values = {'min_support': 0.85}
+        # Whole images carry much more texture than a wheel box: only the strongest 10 % of
+        # gradients become edges (wheel boxes: 30 %), and an ellipse must be backed along most
+        # of its perimeter. Both chosen on ../shared/data/ellipse_bench (see the benchmark).
+        values = {'min_support': 0.85, 'canny_percentile': 90.0}
         values.update(overrides)
         return cls(**values)
 
@@ -162,6 +165,7 @@ class _Edges:
     edges: np.ndarray          # uint8 0/1 Canny map
     dx: np.ndarray             # int16 Sobel derivatives
     dy: np.ndarray
+    magnitude: np.ndarray      # float32 gradient magnitude
     orient_bin: np.ndarray     # int8 gradient direction bin (over 2 pi) at every pixel
     support_maps: np.ndarray   # (N_BINS, H, W) bool: an edge of bin k-1..k+1 within 1 px
 
@@ -184,7 +188,7 @@ def _edges(gray: np.ndarray, params: EllipseFitParams) -> _Edges:
     for k in range(_N_BINS):
         near = per_bin[k - 1] | per_bin[k] | per_bin[(k + 1) % _N_BINS]
         maps[k] = cv2.dilate(near, kernel) > 0
-    return _Edges(edges, dx, dy, orient_bin, maps)
+    return _Edges(edges, dx, dy, magnitude, orient_bin, maps)
 
 
 @dataclass
@@ -495,10 +499,28 @@ def _support(geo: np.ndarray, e: _Edges, n_samples: int = 96) -> tuple[np.ndarra
 
 
 def _edge_pixels(e: _Edges) -> tuple[np.ndarray, np.ndarray]:
-    """(P, 2) edge pixel coordinates and (P, 2) their image gradients."""
+    """(P, 2) sub-pixel edge positions and (P, 2) their image gradients.
+
+    Each Canny pixel moves along its gradient to the vertex of the parabola through the gradient
+    magnitude at the pixel and its two neighbours across the edge (the usual sub-pixel Canny
+    refinement); it matters for small and thin (edge-on) ellipses."""
     ys, xs = np.nonzero(e.edges)
-    pts = np.stack([xs, ys], axis=1).astype(float)
-    grads = np.stack([e.dx[ys, xs], e.dy[ys, xs]], axis=1).astype(float)
+    gx, gy = e.dx[ys, xs].astype(float), e.dy[ys, xs].astype(float)
+    grads = np.stack([gx, gy], axis=1)
+    norm = np.hypot(gx, gy) + 1e-12
+    sx = np.rint(gx / norm).astype(np.int64)
+    sy = np.rint(gy / norm).astype(np.int64)
+    h, w = e.edges.shape
+    xa, ya = np.clip(xs + sx, 0, w - 1), np.clip(ys + sy, 0, h - 1)
+    xb, yb = np.clip(xs - sx, 0, w - 1), np.clip(ys - sy, 0, h - 1)
+    m0 = e.magnitude[ys, xs].astype(float)
+    ma = e.magnitude[ya, xa].astype(float)
+    mb = e.magnitude[yb, xb].astype(float)
+    curvature = ma - 2.0 * m0 + mb
+    with np.errstate(invalid='ignore', divide='ignore'):
+        offset = np.where(curvature < 0, 0.5 * (mb - ma) / curvature, 0.0)
+    offset = np.clip(np.nan_to_num(offset), -0.5, 0.5)
+    pts = np.stack([xs + offset * sx, ys + offset * sy], axis=1)
     return pts, grads
 
 
@@ -611,6 +633,19 @@ def _candidates(e: _Edges, params: EllipseFitParams, box_mode: bool,
 def _to_ellipse(row: np.ndarray, scale: float, offset: tuple[float, float]) -> Ellipse:
     cx, cy, a, b, ang = (float(v) for v in row)
     return Ellipse(cx / scale + offset[0], cy / scale + offset[1], a / scale, b / scale, ang)
+
+
+def _distinct_best(geo: np.ndarray, score: np.ndarray, count: int) -> np.ndarray:
+    """Indices of the `count` best-scored ellipses, one per cell of a coarse (center, axes,
+    angle) grid, so that near-copies of one ellipse (many arc sets give it) do not crowd out
+    the others (the tyre's outer contour behind many copies of the rim)."""
+    order = np.argsort(-score, kind='stable')
+    size = np.maximum(geo[order, 3], 2.0)
+    cells = np.stack([np.floor(geo[order, 0] / (0.15 * size)), np.floor(geo[order, 1] / (0.15 * size)),
+                      np.floor(np.log(geo[order, 2]) / 0.06), np.floor(np.log(geo[order, 3]) / 0.06),
+                      np.floor(geo[order, 4] / 0.15)], axis=1)
+    _, first = np.unique(cells, axis=0, return_index=True)
+    return order[np.sort(first)[:count]]
 
 
 def _cluster(geo: np.ndarray, score: np.ndarray) -> np.ndarray:
@@ -738,7 +773,7 @@ def fit_wheel_ellipse_detailed(image: np.ndarray, box, params: EllipseFitParams 
         return BoxFit(None, f'no candidate fits the box (best support '
                       f'{scored.support.max():.2f})', scored.n_arcs, scored.n_candidates)
     geo, support, iou = scored.geo[usable], scored.support[usable], iou[usable]
-    top = np.argsort(-(support * (0.5 + 0.5 * iou)), kind='stable')[:12]
+    top = _distinct_best(geo, support * (0.5 + 0.5 * iou), 12)
     geo, support, iou = geo[top], support[top], iou[top]
     geo, support, residual, visible = _refine_batch(geo, support, e, tol=1.5)
     iou = _bbox_iou(geo, box_work)

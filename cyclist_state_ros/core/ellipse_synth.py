@@ -68,7 +68,9 @@ def render_wheel(rng: np.random.Generator, size: int = 96, axis_ratio: float | N
     0-6 px, a crossing bar with probability 0.6, noise sigma 2-8 gray levels.
     """
     axis_ratio = float(rng.uniform(0.1, 1.0)) if axis_ratio is None else axis_ratio
-    blur_px = float(rng.uniform(0.0, 0.06)) * size if blur_px is None else blur_px
+    # Horizontal motion blur comes from lateral motion, which an edge-on wheel (moving along
+    # the line of sight) hardly has: blur scales with the axis ratio (~ sine of the view angle).
+    blur_px = float(rng.uniform(0.0, 0.06)) * size * axis_ratio if blur_px is None else blur_px
     occluder = bool(rng.random() < 0.6) if occluder is None else occluder
     noise_sigma = float(rng.uniform(2.0, 8.0)) if noise_sigma is None else noise_sigma
     a = size / 2.0
