@@ -40,11 +40,11 @@
       max_coast_s: 1.0               # longest time without an update before deletion (s) [0.1, 10]
     filter:
       filter: kalman                 # tracking filter: one of kalman, kalman_ct, particle
-      accel_sigma: 1.0               # white acceleration noise (m/s^2/sqrt(s)) [0.01, 10]
-      turn_accel_sigma: 0.1          # white turn-rate noise (rad/s^2/sqrt(s)) [0.001, 5]
+      accel_sigma: 0.5               # white acceleration noise (m/s^2/sqrt(s)) [0.01, 10]
+      turn_accel_sigma: 0.05         # white turn-rate noise (rad/s^2/sqrt(s)) [0.001, 5]
       init_speed_sigma: 3.0          # prior std of a new track's speed (m/s) [0.1, 20]
       max_speed: 12.0                # largest cyclist speed the particles allow (m/s) [1, 40]
-      n_particles: 400               # particle filter size [50, 20000]
+      n_particles: 1000              # particle filter size [50, 20000]
       ct_switch_updates: 4           # CV updates before the coordinated-turn UKF starts [2, 50]
       heading_update: true           # use the geometric heading as a measurement
       min_speed_for_heading: 1.0     # below it the heading is geometric (m/s) [0, 5]
@@ -64,7 +64,7 @@
       ttc_critical_s: 1.2            # CRITICAL when TTC <= this ... [0, 10]
       p_critical: 0.5                # ... and probability >= this [0, 1]
       ttc_warning_s: 2.6             # WARNING when TTC <= this ... [0, 10]
-      p_warning: 0.4                 # ... and probability >= this [0, 1]
+      p_warning: 0.55                # ... and probability >= this [0, 1]
       ttc_caution_s: 3.0             # CAUTION when TTC <= this ... [0, 10]
       p_caution: 0.15                # ... and probability >= this [0, 1]
       raise_frames: 2                # frames in a row a higher level must hold [1, 20]

@@ -28,6 +28,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--fps', type=float, default=10.0, help='frame rate of synthetic scenes')
     parser.add_argument('--width', type=int, default=1024, help='synthetic image width (px)')
     parser.add_argument('--height', type=int, default=512, help='synthetic image height (px)')
+    parser.add_argument('--render-truth', action='store_true',
+                        help='synthetic ground truth from the renderer (occlusion-aware visible '
+                             'fractions; renders every frame, ~0.1 s each) instead of geometry')
     parser.add_argument('--source', choices=('gt', 'pipeline'), default='gt',
                         help='ground-truth ellipses (with noise) or detector + fitter on images')
     parser.add_argument('--filter', choices=FILTER_CHOICES, default='both',
@@ -56,7 +59,7 @@ def _build_sequences(args: argparse.Namespace):
                              'synth`, pack them with `cyclist-state tdcb2bag` and pass --bags')
         return data.synthetic_jobs(args.synth, args.seed, args.scenario, args.frames, args.fps,
                                    args.width, args.height, args.pixel_noise, args.min_visible,
-                                   rng)
+                                   rng, render_truth=args.render_truth)
     return data.bag_jobs(args.bags, args.source, args.pixel_noise, args.min_visible, rng)
 
 
@@ -108,7 +111,7 @@ def run(args: argparse.Namespace) -> int:
             'min_visible': args.min_visible, 'interrupted': interrupted, 'skipped': skipped}
     if args.synth is not None:
         meta.update(synth=args.synth, seed=args.seed, scenario=args.scenario,
-                    frames=args.frames, fps=args.fps)
+                    frames=args.frames, fps=args.fps, render_truth=args.render_truth)
     else:
         meta.update(bags=str(args.bags))
     out = {**out, 'run': meta} if len(filters) == 1 else {**out, 'run': meta}

@@ -34,7 +34,7 @@ class CollisionParams:
     ttc_critical_s: float = 1.2       # CRITICAL: TTC at most this ... 0-10.
     p_critical: float = 0.5           # ... and probability at least this. 0-1.
     ttc_warning_s: float = 2.6        # WARNING. 0-10.
-    p_warning: float = 0.4            # 0-1.
+    p_warning: float = 0.55           # 0-1.
     ttc_caution_s: float = 3.0        # CAUTION (<= horizon). 0-10.
     p_caution: float = 0.15           # 0-1.
     raise_frames: int = 2             # consecutive frames a higher level must hold to be shown. 1-20.

@@ -34,11 +34,11 @@ class FilterParams:
     """Motion models and filter settings (ranges are what the node accepts)."""
 
     filter: str = 'kalman'            # one of FILTERS
-    accel_sigma: float = 1.0          # white acceleration noise, m/s^2 / sqrt(s). 0.01-10.
-    turn_accel_sigma: float = 0.1     # CT: white turn-rate noise, rad/s^2 / sqrt(s). 0.001-5.
+    accel_sigma: float = 0.5          # white acceleration noise, m/s^2 / sqrt(s). 0.01-10.
+    turn_accel_sigma: float = 0.05    # CT: white turn-rate noise, rad/s^2 / sqrt(s). 0.001-5.
     init_speed_sigma: float = 3.0     # prior std of a new track's speed, m/s. 0.1-20.
     max_speed: float = 12.0           # particle prior on speed is U(0, max_speed / 2), m/s. 1-40.
-    n_particles: int = 400            # particle filter size. 50-20000.
+    n_particles: int = 1000           # particle filter size. 50-20000.
     ct_switch_updates: int = 4        # CT starts after this many CV updates (heading known). 2-50.
     heading_update: bool = True       # use the geometric heading (resolved by motion) as a measurement
     min_speed_for_heading: float = 1.0  # below it, the heading is the geometric one, m/s. 0-5.
@@ -448,6 +448,10 @@ class CoordinatedTurnParticle:
             h = rng.choice(meas.candidates, n) + rng.normal(0.0, min(meas.candidate_sigma, 1.0), n)
         else:
             h = rng.uniform(-np.pi, np.pi, n)
+        # Half the cloud ignores the first heading cue: a wrong candidate must not starve the
+        # right heading of particles before motion shows it.
+        spread = rng.random(n) < 0.5
+        h = np.where(spread, rng.uniform(-np.pi, np.pi, n), h)
         p[:, 2] = wrap_angle(h)
         p[:, 3] = rng.uniform(0.0, params.max_speed / 2, n)
         p[:, 4] = rng.normal(0.0, 0.1, n)
@@ -512,7 +516,9 @@ class CoordinatedTurnParticle:
     def update(self, meas: CyclistMeasurement) -> None:
         loglik = self._position_loglik(meas)
         h = self.p[:, 2]
-        if math.isfinite(meas.heading):
+        if not self.params.heading_update:
+            pass
+        elif math.isfinite(meas.heading):
             diff = wrap_angle(h - meas.heading)
             if meas.heading_mod_pi:
                 diff = wrap_angle(2.0 * diff) / 2.0

@@ -1,10 +1,12 @@
 """Sequences for `cyclist-state evaluate collision`: synthetic scenes or bags -> EvalSequence.
 
 Synthetic: scenes come from the renderer's scenario module (sample_scene: the same draws
-`cyclist-state synth` renders); their ground truth (SequenceTruth, the shared format) is computed
-here from the scene geometry without rendering images: each wheel is the tyre's outer circle,
-projected exactly (CameraModel.project_circle); its visible fraction counts only the image border
-(the renderer's own truth also counts occlusion by riders and other cyclists).
+`cyclist-state synth` renders). By default their ground truth (SequenceTruth, the shared format) is
+computed here from the scene geometry without rendering images: each wheel is the tyre's outer
+circle, projected exactly (CameraModel.project_circle; the same ellipses as the renderer's to
+< 0.1 px); its visible fraction counts only the image border. With render_truth the renderer's
+own per-frame truth is used, which also counts occlusion by riders and other cyclists (slower:
+every frame is rendered).
 Bags: /ground_truth/ellipses (with the wheel labels), /ground_truth/states, /ground_truth/collisions,
 /vehicle/odometry and /camera/camera_info; or the wheel detector + ellipse fitter on
 /camera/image_raw for --source pipeline.
@@ -103,6 +105,23 @@ def scene_truth(scene, camera: CameraModel) -> SequenceTruth:
                          collisions=collisions, frames=frames)
 
 
+def rendered_scene_truth(scene, camera: CameraModel, seed: int) -> SequenceTruth:
+    """SequenceTruth from the renderer itself (occlusion-aware visible fractions; renders every
+    frame, so about 0.1 s a frame at 1024x512)."""
+    from dataclasses import asdict
+
+    from cyclist_state_ros.data.synth.render import SequenceRenderer
+    from cyclist_state_ros.data.synth.writer import collision_truth, sequence_id
+
+    renderer = SequenceRenderer(scene, camera, seed, None)
+    frames = [renderer.render(i).truth for i in range(scene.frames)]
+    return SequenceTruth(sequence=sequence_id(scene), scenario=scene.scenario, seed=scene.seed,
+                         fps=scene.fps, image_width=camera.width, image_height=camera.height,
+                         camera=camera_to_tdcb_json(camera),
+                         ego_vehicle=asdict(scene.ego_vehicle),
+                         collisions=collision_truth(scene), frames=frames)
+
+
 def truth_to_sequence(truth: SequenceTruth, camera: CameraModel, noise_px: float,
                       min_visible: float, rng: np.random.Generator) -> EvalSequence:
     """The predictor's view of a SequenceTruth: noisy ellipses of the visible-enough wheels."""
@@ -124,8 +143,10 @@ def truth_to_sequence(truth: SequenceTruth, camera: CameraModel, noise_px: float
 
 def synthetic_jobs(n: int, seed: int, scenario: str, frames: int, fps: float, width: int,
                    height: int, noise_px: float, min_visible: float,
-                   rng: np.random.Generator) -> list[Callable[[], EvalSequence]]:
-    """Lazy sequence builders (so the progress bar moves with the work)."""
+                   rng: np.random.Generator, render_truth: bool = False
+                   ) -> list[Callable[[], EvalSequence]]:
+    """Lazy sequence builders (so the progress bar moves with the work). render_truth: take the
+    ground truth from the renderer (occlusion by riders and other cyclists counted)."""
     from cyclist_state_ros.data.synth.scenarios import SCENARIOS, ScenarioError, sample_scene
 
     camera = tdcb_default_camera(width, height)
@@ -145,7 +166,8 @@ def synthetic_jobs(n: int, seed: int, scenario: str, frames: int, fps: float, wi
                 scene = sample_scene(name, s, frames, fps, camera)
             except ScenarioError as exc:
                 raise SequenceUnusable(f'{name} seed {s}: {exc}') from None
-            truth = scene_truth(scene, camera)
+            truth = (rendered_scene_truth(scene, camera, s) if render_truth
+                     else scene_truth(scene, camera))
             seq = truth_to_sequence(truth, camera, noise_px, min_visible,
                                     np.random.default_rng(noise_seed))
             seq.roles = {c.trackid: c.role for c in scene.cyclists}
