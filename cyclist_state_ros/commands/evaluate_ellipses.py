@@ -1,0 +1,132 @@
+"""`cyclist-state evaluate ellipses`: the arc-based ellipse fitter against gt_<image>.txt files.
+
+Full-image mode detects every ellipse of each image; box mode (--boxes VIA.json) fits one ellipse
+inside each labelled region's box, as the ellipse_fitter node does with detector boxes. Matching is
+the standard protocol: overlap ratio (intersection / union of the filled ellipses) >= --overlap,
+one to one, greedily by overlap; precision, recall, F at that threshold and along 0.5-0.95.
+"""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+IMAGE_SUFFIXES = ('.png', '.jpg', '.jpeg', '.bmp', '.tif', '.tiff', '.ppm', '.pgm')
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument('--images', type=Path, required=True, help='folder of images')
+    parser.add_argument('--gt', type=Path, required=True,
+                        help='folder of gt_<image name>.txt files (N, then N lines xc yc a b theta)')
+    parser.add_argument('--boxes', type=Path, default=None,
+                        help='VIA region JSON: fit one ellipse per labelled region box (box mode)')
+    parser.add_argument('--overlap', type=float, default=0.8,
+                        help='overlap ratio for a match (default 0.8)')
+    parser.add_argument('--json', type=Path, default=None, help='write the results here')
+    parser.add_argument('--overlay', type=Path, default=None,
+                        help='write each image with truth (green) and detections (red) here')
+
+
+def _image_files(folder: Path) -> list[Path]:
+    if not folder.is_dir():
+        raise FileNotFoundError(f'--images {folder}: not a folder')
+    files = sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+    if not files:
+        raise ValueError(f'--images {folder}: no images ({", ".join(IMAGE_SUFFIXES)})')
+    return files
+
+
+def run(args: argparse.Namespace) -> int:
+    import json
+    import math
+    import time
+
+    import cv2
+    import numpy as np
+    from tqdm import tqdm
+
+    from cyclist_state_ros.core.ellipse_fit import (EllipseFitParams, detect_ellipses,
+                                                    fit_wheel_ellipse, to_gray)
+    from cyclist_state_ros.core.ellipse_metrics import (DetectionEvaluation, gt_file_name,
+                                                        read_gt_file)
+
+    if not 0.0 < args.overlap <= 1.0:
+        raise ValueError(f'--overlap {args.overlap} must be in (0, 1]')
+    images = _image_files(args.images)
+    if not args.gt.is_dir():
+        raise FileNotFoundError(f'--gt {args.gt}: not a folder')
+    boxes_by_image = None
+    if args.boxes is not None:
+        from cyclist_state_ros.data.via import read_via
+        if not args.boxes.is_file():
+            raise FileNotFoundError(f'--boxes {args.boxes}: no such file')
+        boxes_by_image = {Path(name).name: regions
+                          for name, regions in read_via(args.boxes).items()}
+    if args.overlay is not None:
+        args.overlay.mkdir(parents=True, exist_ok=True)
+
+    box_params = EllipseFitParams()
+    evaluation = DetectionEvaluation(threshold=args.overlap)
+    image_ms: list[float] = []
+    box_ms: list[float] = []
+    per_image = []
+    for path in tqdm(images, desc='evaluate ellipses', unit='image'):
+        gt_path = args.gt / gt_file_name(path.name)
+        if not gt_path.is_file():
+            raise FileNotFoundError(f'{gt_path}: no ground truth for image {path}')
+        truths = read_gt_file(gt_path)
+        image = cv2.imread(str(path), cv2.IMREAD_COLOR)
+        if image is None:
+            raise ValueError(f'{path}: not a readable image')
+        start = time.perf_counter()
+        gray = to_gray(image)
+        if boxes_by_image is None:
+            found = [d.ellipse for d in detect_ellipses(gray)]
+            n_boxes = 0
+        else:
+            regions = boxes_by_image.get(path.name, [])
+            found = []
+            for region in regions:
+                box_start = time.perf_counter()
+                fitted = fit_wheel_ellipse(gray, region.box, box_params)
+                box_ms.append(1000.0 * (time.perf_counter() - box_start))
+                if fitted is not None:
+                    found.append(fitted.ellipse)
+            n_boxes = len(regions)
+        image_ms.append(1000.0 * (time.perf_counter() - start))
+        matches = evaluation.add_image(found, truths)
+        per_image.append({'image': path.name, 'n_gt': len(truths), 'n_detected': len(found),
+                          'n_true_positive': len(matches), 'n_boxes': n_boxes,
+                          'overlaps': [round(o, 4) for _, _, o in matches]})
+        if args.overlay is not None:
+            canvas = image.copy()
+            for color, ellipses in (((0, 255, 0), truths), ((0, 0, 255), found)):
+                for e in ellipses:
+                    cv2.ellipse(canvas, (round(e.center_x * 16), round(e.center_y * 16)),
+                                (round(e.semi_major * 16), round(e.semi_minor * 16)),
+                                math.degrees(e.angle), 0, 360, color, 1, cv2.LINE_AA, 4)
+            cv2.imwrite(str(args.overlay / (path.stem + '_ellipses.png')), canvas)
+
+    main = evaluation.main
+    result = {'mode': 'boxes' if boxes_by_image is not None else 'full_image',
+              'overlap': args.overlap, 'precision': main.precision, 'recall': main.recall,
+              'f_measure': main.f_measure, 'n_gt': main.n_gt, 'n_detected': main.n_detected,
+              'n_true_positive': main.n_true_positive, 'n_images': len(images),
+              'ms_per_image': float(np.mean(image_ms)),
+              'ms_per_image_median': float(np.median(image_ms)),
+              'curve': evaluation.curve(), 'images': per_image}
+    if boxes_by_image is not None:
+        result['n_boxes'] = len(box_ms)
+        result['ms_per_box'] = float(np.mean(box_ms)) if box_ms else 0.0
+        result['ms_per_box_median'] = float(np.median(box_ms)) if box_ms else 0.0
+    timing = f'{result["ms_per_image"]:.1f} ms/image'
+    if 'ms_per_box' in result:
+        timing += f', {result["ms_per_box"]:.2f} ms/box ({result["n_boxes"]} boxes)'
+    print(f'{result["mode"]}: {len(images)} images, {main.n_gt} truths, {main.n_detected} '
+          f'detections, {main.n_true_positive} matched at overlap {args.overlap}: precision '
+          f'{main.precision:.3f} recall {main.recall:.3f} F {main.f_measure:.3f}; {timing}')
+    print('F over overlap: ' + ' '.join(f'{c["threshold"]:.2f}:{c["f_measure"]:.3f}'
+                                        for c in result['curve']))
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(result, indent=2))
+    return 0
