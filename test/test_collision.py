@@ -130,3 +130,45 @@ def test_evaluate_collision_rejects_bad_arguments(tmp_path, capsys):
     assert main(['evaluate', 'collision', '--bags', str(tmp_path / 'nope')]) == 2
     assert 'not found' in capsys.readouterr().err
     assert main(['evaluate', 'collision', '--synth', '2', '--pixel-noise', '-1']) == 2
+
+
+def write_truth_bag(path: Path, truth, camera) -> None:
+    """A bag with what tdcb2bag writes for ground truth (no images: the gt source needs none)."""
+    from cyclist_state_ros import conversions
+    from cyclist_state_ros.data.bag import BagWriter
+    from cyclist_state_ros.data import tdcb_bag as tb
+    with BagWriter(path) as bag:
+        for f in truth.frames:
+            stamp = tb.frame_stamp_ns(truth.sequence, f.frame, truth.fps)
+            header = conversions.make_header(stamp, conversions.CAMERA_FRAME)
+            base = conversions.base_header(header)
+            bag.write(tb.CAMERA_INFO_TOPIC, conversions.camera_to_camera_info(camera, header),
+                      stamp)
+            bag.write(tb.ODOMETRY_TOPIC, conversions.ego_motion_to_odometry(
+                header, f.ego.speed, f.ego.yaw_rate, f.ego.x, f.ego.y, f.ego.yaw), stamp)
+            _, ellipses = tb.truth_wheels(f, 1.0)
+            bag.write(tb.GT_ELLIPSES_TOPIC, conversions.ellipses_to_msg(header, ellipses), stamp)
+            bag.write(tb.GT_STATES_TOPIC, conversions.states_to_msg(base, tb.truth_states(f)),
+                      stamp)
+            bag.write(tb.GT_COLLISIONS_TOPIC, conversions.warnings_to_msg(
+                base, tb.truth_collisions(truth, f)), stamp)
+
+
+def test_evaluate_collision_on_bags(tmp_path):
+    pytest.importorskip('cyclist_state_ros.data.synth.scenarios')
+    from cyclist_state_ros.cli import main
+    from cyclist_state_ros.core.camera import tdcb_default_camera
+    from cyclist_state_ros.data.collision_eval_data import scene_truth
+    from cyclist_state_ros.data.synth.scenarios import sample_scene
+    camera = tdcb_default_camera(1024, 512)
+    for scenario in ('crossing_collision', 'crossing_clear'):
+        truth = scene_truth(sample_scene(scenario, 3, 50, 10.0, camera), camera)
+        write_truth_bag(tmp_path / 'bags' / scenario, truth, camera)
+    out = tmp_path / 'eval.json'
+    assert main(['evaluate', 'collision', '--bags', str(tmp_path / 'bags'), '--source', 'gt',
+                 '--filter', 'kalman', '--json', str(out)]) == 0
+    data = json.loads(out.read_text())
+    assert data['sequences'] == 2 and data['collision_cyclists'] == 1
+    assert data['recall'] == 1.0 and data['lead_time_min_s'] >= 1.0
+    assert data['false_alarm_rate'] == 0.0
+    assert data['position_error_0s_median_m'] < 0.5

@@ -26,13 +26,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "'canonical' (N scenes of every named scenario)")
     parser.add_argument('--frames', type=int, default=60, help='frames per synthetic scene')
     parser.add_argument('--fps', type=float, default=10.0, help='frame rate of synthetic scenes')
-    parser.add_argument('--width', type=int, default=1024, help='synthetic image width (px)')
-    parser.add_argument('--height', type=int, default=512, help='synthetic image height (px)')
+    parser.add_argument('--width', type=int, default=2048,
+                        help='synthetic image width (px; default as `cyclist-state synth`)')
+    parser.add_argument('--height', type=int, default=1024, help='synthetic image height (px)')
     parser.add_argument('--render-truth', action='store_true',
                         help='synthetic ground truth from the renderer (occlusion-aware visible '
                              'fractions; renders every frame, ~0.1 s each) instead of geometry')
     parser.add_argument('--source', choices=('gt', 'pipeline'), default='gt',
                         help='ground-truth ellipses (with noise) or detector + fitter on images')
+    parser.add_argument('--weights', type=Path, default=None,
+                        help='--source pipeline: wheel detector weights (default: the packaged '
+                             'model)')
     parser.add_argument('--filter', choices=FILTER_CHOICES, default='both',
                         help="'both' = kalman and particle side by side; 'all' adds kalman_ct")
     parser.add_argument('--pixel-noise', type=float, default=1.0,
@@ -60,7 +64,8 @@ def _build_sequences(args: argparse.Namespace):
         return data.synthetic_jobs(args.synth, args.seed, args.scenario, args.frames, args.fps,
                                    args.width, args.height, args.pixel_noise, args.min_visible,
                                    rng, render_truth=args.render_truth)
-    return data.bag_jobs(args.bags, args.source, args.pixel_noise, args.min_visible, rng)
+    return data.bag_jobs(args.bags, args.source, args.pixel_noise, args.min_visible, rng,
+                         weights=args.weights)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -192,16 +192,25 @@ def _bag_folders(root: Path) -> list[Path]:
 
 
 def bag_jobs(root: Path, source: str, noise_px: float, min_visible: float,
-             rng: np.random.Generator) -> list[Callable[[], EvalSequence]]:
+             rng: np.random.Generator, weights: Path | None = None
+             ) -> list[Callable[[], EvalSequence]]:
     bags = _bag_folders(root)
     seeds = rng.integers(0, 2 ** 31, size=len(bags))
-    return [lambda b=b, s=int(s): bag_sequence(b, source, noise_px, min_visible,
-                                               np.random.default_rng(s))
-            for b, s in zip(bags, seeds)]
+    pipeline: list = []  # built once, on the first bag that needs it
+
+    def job(bag: Path, seed: int) -> Callable[[], EvalSequence]:
+        def build() -> EvalSequence:
+            if source == 'pipeline' and not pipeline:
+                pipeline.append(_Pipeline(weights))
+            return bag_sequence(bag, source, noise_px, min_visible, np.random.default_rng(seed),
+                                pipeline[0] if pipeline else None)
+        return build
+
+    return [job(b, int(s)) for b, s in zip(bags, seeds)]
 
 
 def bag_sequence(bag: Path, source: str, noise_px: float, min_visible: float,
-                 rng: np.random.Generator) -> EvalSequence:
+                 rng: np.random.Generator, pipeline: '_Pipeline | None' = None) -> EvalSequence:
     """One bag -> EvalSequence; ground truth from its /ground_truth/* topics."""
     from cyclist_state_ros import conversions
     from cyclist_state_ros.data.bag import BagReader
@@ -222,7 +231,8 @@ def bag_sequence(bag: Path, source: str, noise_px: float, min_visible: float,
         msg = m.decode()
         stamp = conversions.stamp_to_ns(msg.header.stamp)
         by_stamp.setdefault(stamp, {})[m.topic] = msg
-    pipeline = _Pipeline() if source == 'pipeline' else None
+    if source == 'pipeline' and pipeline is None:
+        pipeline = _Pipeline()
     stamps = sorted(s for s, d in by_stamp.items() if GT_STATES_TOPIC in d)
     if not stamps:
         raise SequenceUnusable(f'{bag}: no frames with ground-truth states')
@@ -281,11 +291,11 @@ def _scenario_of(name: str) -> str:
 class _Pipeline:
     """Wheel detector + ellipse fitter on one image message (the graph's first two stages)."""
 
-    def __init__(self) -> None:
+    def __init__(self, weights: Path | None = None) -> None:
         from cyclist_state_ros.core.ellipse_fit import fit_wheel_ellipses
         from cyclist_state_ros.core.wheel_detector import WheelDetector
         self.fit = fit_wheel_ellipses
-        self.detector = WheelDetector(None)  # the model shipped in the package
+        self.detector = WheelDetector(weights)  # None: the model shipped in the package
 
     def __call__(self, image_msg) -> tuple[list[Ellipse], np.ndarray]:
         from cyclist_state_ros.nodes.common import image_msg_to_array
