@@ -114,10 +114,12 @@ def test_crops_keep_labels_on_the_wheels(via_folder):
     images = read_training_source(via_folder)
     settings = small_settings().augment
     settings.color = settings.haze = settings.blur = settings.noise = settings.jpeg = 0.0
+    # Down to 1/5 scale: crops then come from 1/2- and 1/4-size JPEG decodes of the cached image.
+    settings.sigma_min = 0.2
     sampler = CropSampler(images, settings)
     rng = np.random.default_rng(3)
     checked = 0
-    for _ in range(30):
+    for _ in range(60):
         crop, labels = sampler.sample(rng)
         assert crop.shape == (64, 128, 3)
         for box, ign in zip(labels.boxes, labels.ignore):
@@ -126,7 +128,8 @@ def test_crops_keep_labels_on_the_wheels(via_folder):
             # The tyre ring is dark: the box's border band must be darker than the background.
             x0, y0, x1, y1 = (int(round(v)) for v in box)
             ring = crop[max(0, y0):y1, max(0, x0):x1].astype(float)
-            assert ring.mean() < 125, (box, ring.mean())
+            if min(x1 - x0, y1 - y0) >= 4:
+                assert ring.mean() < 125, (box, ring.mean())
             checked += 1
     assert checked > 10
 

@@ -289,7 +289,8 @@ class CropSampler:
         out_w = max(1, min(cw, int(round((sx1 - sx0) * f / factor))))
         out_h = max(1, min(ch, int(round((sy1 - sy0) * f / factor))))
         resized = resize_for_model(region, out_w, out_h)
-        fx, fy = out_w / (sx1 - sx0) / factor, out_h / (sy1 - sy0) / factor  # input px / image px
+        # Input px per image px (the region is in decoded px = image px x factor).
+        fx, fy = out_w * factor / (sx1 - sx0), out_h * factor / (sy1 - sy0)
         # Place the resized region where it lies in the window (black where outside the image).
         ox = int(round((max(0.0, x0) - x0) * fx))
         oy = int(round((max(0.0, y0) - y0) * fy))
