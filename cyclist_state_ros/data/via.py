@@ -26,8 +26,10 @@ leftImg8bit/{split}/tsinghuaDaimlerDataset folder, i.e. bare TDCB image names).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+import fcntl
 import json
 import math
+import os
 from pathlib import Path
 
 from cyclist_state_ros.core.ellipse import ellipse_bounding_box
@@ -170,17 +172,22 @@ def _region_to_dict(region: ViaRegion) -> dict:
 
 
 def write_via(path: Path, images: dict[str, ViaImage], merge: bool = True) -> None:
-    """Write (or merge into) a via_region_data.json; entries of other filenames are kept."""
+    """Write (or merge into) a via_region_data.json; entries of other filenames are kept.
+
+    A lock file beside it serialises concurrent writers (several synth processes on one split).
+    """
     path = Path(path)
-    data: dict = {}
-    if merge and path.exists():
-        data = {k: v for k, v in _load(path).items()
-                if not (isinstance(v, dict) and v.get('filename') in images)}
-    for filename, image in images.items():
-        data[f'{filename}{image.size}'] = {
-            'filename': filename, 'size': int(image.size), 'file_attributes': {},
-            'regions': [_region_to_dict(r) for r in image.regions]}
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + '.tmp')
-    tmp.write_text(json.dumps(data))
-    tmp.replace(path)
+    with open(path.with_name(path.name + '.lock'), 'w') as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        data: dict = {}
+        if merge and path.exists():
+            data = {k: v for k, v in _load(path).items()
+                    if not (isinstance(v, dict) and v.get('filename') in images)}
+        for filename, image in images.items():
+            data[f'{filename}{image.size}'] = {
+                'filename': filename, 'size': int(image.size), 'file_attributes': {},
+                'regions': [_region_to_dict(r) for r in image.regions]}
+        tmp = path.with_name(path.name + f'.tmp{os.getpid()}')
+        tmp.write_text(json.dumps(data))
+        tmp.replace(path)

@@ -145,13 +145,46 @@ def _fixed(pts: np.ndarray, offset: tuple[float, float] = (0.0, 0.0)) -> np.ndar
     return np.clip(np.round(p), -2 ** 24, 2 ** 24).astype(np.int32)
 
 
+# cv2's anti-aliased fillPoly paints ~0.6 px beyond the true outline (and LINE_8 fills every
+# pixel whose centre is within 0.5 px); contours are moved inward by these amounts so the drawn
+# edge (50 % coverage) lies on the exact geometry, e.g. on the ground-truth wheel ellipse.
+AA_FILL_GROWTH = 0.62
+HARD_FILL_GROWTH = 0.5
+
+
+def _signed_area(c: np.ndarray) -> float:
+    x, y = c[:, 0], c[:, 1]
+    return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
+
+
+def offset_contour(c: np.ndarray, inward: float) -> np.ndarray:
+    """Move each vertex of a closed contour by `inward` px toward its interior (miter-free)."""
+    if len(c) < 3 or inward == 0.0:
+        return c
+    area = _signed_area(c)
+    if abs(area) < 1e-9:
+        return c
+    prev_pt, next_pt = np.roll(c, 1, axis=0), np.roll(c, -1, axis=0)
+    tangent = next_pt - prev_pt
+    norm = np.linalg.norm(tangent, axis=1, keepdims=True)
+    tangent = tangent / np.maximum(norm, 1e-12)
+    # Interior is to the left of the direction of travel for positive (y-down: clockwise) area.
+    left = np.stack([tangent[:, 1], -tangent[:, 0]], axis=1)
+    direction = -left if area > 0 else left
+    return c + inward * direction
+
+
 def rasterize(target: np.ndarray, proj: Projected, color=None, offset=(0.0, 0.0),
               antialias: bool = True) -> None:
     """Draw a projected primitive into an image or a uint8 mask (color given)."""
     col = proj.color if color is None else color
     line = cv2.LINE_AA if antialias else cv2.LINE_8
     if proj.kind == 'poly':
-        cv2.fillPoly(target, [_fixed(c, offset) for c in proj.contours], col, line, SHIFT)
+        growth = AA_FILL_GROWTH if antialias else HARD_FILL_GROWTH
+        # The first contour is the outline, later ones are holes (grown, not shrunk).
+        contours = [offset_contour(c, growth if i == 0 else -growth)
+                    for i, c in enumerate(proj.contours)]
+        cv2.fillPoly(target, [_fixed(c, offset) for c in contours], col, line, SHIFT)
     elif proj.kind == 'tube':
         thickness = int(round(proj.width_px))
         if thickness <= 1 and antialias:

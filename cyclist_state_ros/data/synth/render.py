@@ -108,6 +108,10 @@ class SequenceRenderer:
         res = 0.03 if w >= 1800 else (0.045 if w >= 900 else 0.06)
         self.texture = build_road_texture(rng, scene.road, self.s_range, resolution=res)
         self.static = build_static_scene(rng, scene, self.lighting, (-10.0, s_far - 20.0))
+        if backgrounds:
+            # A photo has its own buildings and trees: keep only the small street furniture.
+            self.static.objects = [o for o in self.static.objects
+                                   if o.name in ('sign', 'pole', 'bollard', 'car')]
         # Ground pixels: base_link hit points of the rays (fixed while the camera rides along).
         vv, uu = np.mgrid[0:h, 0:w].astype(np.float64)
         pts, hits = camera.pixel_to_plane(np.stack([uu.ravel(), vv.ravel()], axis=1))
@@ -170,7 +174,7 @@ class SequenceRenderer:
             # Slow zoom toward the horizon point: the road seems to come closer.
             zoom = 1.0 + 0.012 * self.scene.ego_motion.speed * t
             m = cv2.getRotationMatrix2D((cam.cx, self.horizon_row), 0.0, zoom)
-            return cv2.warpAffine(self.photo, m, (w, h), borderMode=cv2.BORDER_REFLECT)
+            return cv2.warpAffine(self.photo, m, (w, h), borderMode=cv2.BORDER_REFLECT).astype(np.float32)
         col0 = int(round(self.pano_margin - cam.fx * eyaw))
         col0 = int(np.clip(col0, 0, self.sky.shape[1] - w))
         image = self.sky[:, col0:col0 + w].astype(np.float32)
