@@ -95,7 +95,8 @@ class GraphRun:
             if bag is not None:
                 player = BagPlayer(bag, PlayOptions(rate=self.options.rate,
                                                     topics=tuple(t for t in bag.topics
-                                                                 if t in INPUT_TOPICS)),
+                                                                 if t in INPUT_TOPICS
+                                                                 or t.startswith('/ground_truth/'))),
                                    node_name='cyclist_state_player')
                 nodes.append(player)
             for n in nodes:
@@ -153,8 +154,14 @@ class GraphRun:
         return status
 
     def _wait_ready(self, graph: NodeGraph, player, echo) -> bool:
+        recording = 1 if self.options.record is not None else 0
         checks = [('a publisher of /cyclist/collision_warnings',
                    lambda: echo.count_publishers('/cyclist/collision_warnings') >= 1)]
+        # Between the nodes: each intermediate topic has its producer and its consumer (+ recorder).
+        for topic in ('/cyclist/wheels', '/cyclist/ellipses'):
+            checks.append((f'publisher and subscriber of {topic}',
+                           lambda t=topic: echo.count_publishers(t) >= 1
+                           and echo.count_subscribers(t) >= 1 + recording))
         if player is not None:
             for topic, count in READY_SUBSCRIBERS:
                 pub = player.publishers_by_topic.get(topic)
