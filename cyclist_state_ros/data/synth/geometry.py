@@ -197,8 +197,13 @@ class CyclistMotion:
 
 def _segment_hits_rect(p: np.ndarray, q: np.ndarray, ego: EgoVehicle) -> np.ndarray:
     """(..., 2) segments p-q in base_link -> (...) bool: the segment meets the footprint."""
-    x0, x1 = -ego.rear_overhang, ego.x_front
-    y0, y1 = -ego.width / 2.0, ego.width / 2.0
+    return segment_hits_box(p, q, -ego.rear_overhang, ego.x_front, -ego.width / 2.0,
+                            ego.width / 2.0)
+
+
+def segment_hits_box(p: np.ndarray, q: np.ndarray, x0: float, x1: float, y0: float,
+                     y1: float) -> np.ndarray:
+    """(..., 2) segments p-q -> (...) bool: the segment meets the box [x0, x1] x [y0, y1]."""
     d = q - p
     t_lo = np.zeros(p.shape[:-1])
     t_hi = np.ones(p.shape[:-1])

@@ -20,7 +20,8 @@ from cyclist_state_ros.core.ego import EgoVehicle
 from cyclist_state_ros.data.synth.geometry import (CyclistMotion, CyclistPath, EgoMotion,
                                                    SpeedProfile, cyclist_segment_in_base,
                                                    first_entry_time, min_footprint_distance,
-                                                   polyline_from_road, segment_rect_distance,
+                                                   polyline_from_road, segment_hits_box,
+                                                   segment_rect_distance,
                                                    _segment_hits_rect, world_to_base)
 
 SINGLE_SCENARIOS = ('crossing_collision', 'crossing_clear', 'same_direction', 'oncoming',
@@ -418,6 +419,8 @@ def _try_cyclist(rng, role, road, ego_motion, ego, duration, times, camera, othe
             lo, hi = COLLISION_WINDOW
             if t_c is None or not (lo * duration - 1e-6 <= t_c <= hi * duration + 1e-6):
                 continue
+            if not _solid_hit(motion, ego_motion, ego, t_c):
+                continue
             before = times[times < t_c]
         else:
             t_c = None
@@ -435,6 +438,16 @@ def _try_cyclist(rng, role, road, ego_motion, ego, duration, times, camera, othe
         return CyclistSpec(trackid='', role=role, motion=motion, bike=bike,
                            expect_collision=collides, collision_time=t_c)
     return None
+
+
+def _solid_hit(motion: CyclistMotion, ego_motion: EgoMotion, ego: EgoVehicle,
+               t_c: float) -> bool:
+    """The contact is a real hit, not a graze: it starts in the car's front 2 m (its front or
+    the front of a side) and the cyclist is still in the footprint 0.1 s later."""
+    p, q = cyclist_segment_in_base(motion, ego_motion, np.array([t_c + 1e-4, t_c + 0.1]))
+    front_zone = segment_hits_box(p[:1], q[:1], ego.x_front - 2.0, ego.x_front,
+                                  -ego.width / 2, ego.width / 2)[0]
+    return bool(front_zone and _segment_hits_rect(p[1:], q[1:], ego)[0])
 
 
 def _apart_from(motion: CyclistMotion, others: list[CyclistSpec], times: np.ndarray,
