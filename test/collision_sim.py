@@ -36,7 +36,8 @@ class SimScene:
     collision_time: float | None = None
 
 
-def wheel_ellipse(camera: CameraModel, xy: np.ndarray, heading: float, radius: float) -> Ellipse | None:
+def wheel_ellipse(camera: CameraModel, xy: np.ndarray, heading: float,
+                  radius: float) -> Ellipse | None:
     normal = np.array([-math.sin(heading), math.cos(heading), 0.0])
     return camera.project_circle(np.array([xy[0], xy[1], radius]), normal, radius)
 
@@ -73,7 +74,9 @@ def straight_scene(start_xy: tuple[float, float], heading: float, speed: float, 
         ellipses, wheel_labels = [], []
         for label, sign in ((WHEEL_FRONT, 0.5), (WHEEL_REAR, -0.5)):
             e = wheel_ellipse(camera, mid + sign * wheelbase * hb, h_base, r)
-            if e is None or not (0 <= e.center_x < camera.width and 0 <= e.center_y < camera.height):
+            inside = e is not None and 0 <= e.center_x < camera.width \
+                and 0 <= e.center_y < camera.height
+            if not inside:
                 continue
             if noise_px > 0:
                 n = rng.normal(0.0, noise_px, 5)
@@ -82,7 +85,8 @@ def straight_scene(start_xy: tuple[float, float], heading: float, speed: float, 
                             e.angle + n[4] / max(e.semi_major, 1.0))
             ellipses.append(e)
             wheel_labels.append(label if labels else 0)
-        scene.frames.append(SimFrame(time=t, frame=FrameInput(ellipses, np.array(wheel_labels, int)),
+        frame = FrameInput(ellipses, np.array(wheel_labels, int))
+        scene.frames.append(SimFrame(time=t, frame=frame,
                                      truth_xy=mid, truth_velocity=to_base @ (speed * hvec),
                                      truth_heading=h_base))
     return scene

@@ -13,7 +13,7 @@ from cyclist_state_ros.core.collision import (CollisionParams, CollisionPredicto
 from cyclist_state_ros.core.ego import EgoVehicle
 from cyclist_state_ros.core.predictor_params import (DEFAULT_PARAM_FILE, PARAMETERS,
                                                      load_predictor_params)
-from cyclist_state_ros.core.tracking import CyclistTracker, MotionSamples, TrackerParams
+from cyclist_state_ros.core.tracking import CyclistTracker, MotionSamples
 from cyclist_state_ros.core.types import LEVEL_CAUTION, LEVEL_CRITICAL, LEVEL_NONE, LEVEL_WARNING
 
 
@@ -172,3 +172,15 @@ def test_evaluate_collision_on_bags(tmp_path):
     assert data['recall'] == 1.0 and data['lead_time_min_s'] >= 1.0
     assert data['false_alarm_rate'] == 0.0
     assert data['position_error_0s_median_m'] < 0.5
+
+
+def test_evaluate_collision_with_the_renderers_own_truth(tmp_path):
+    pytest.importorskip('cyclist_state_ros.data.synth.render')
+    from cyclist_state_ros.cli import main
+    out = tmp_path / 'eval.json'
+    assert main(['evaluate', 'collision', '--synth', '1', '--seed', '1', '--scenario',
+                 'crossing_clear', '--frames', '30', '--width', '640', '--height', '320',
+                 '--render-truth', '--filter', 'kalman', '--json', str(out)]) == 0
+    data = json.loads(out.read_text())
+    assert data['run']['render_truth'] is True and data['sequences'] == 1
+    assert data['false_alarm_rate'] == 0.0

@@ -126,7 +126,7 @@ def run(args: argparse.Namespace) -> int:
             'cyclist_false_alarm_rate', 'position_error_0s_median_m',
             'position_error_1s_median_m', 'position_error_2s_median_m',
             'position_error_0s_median_m_within_20m', 'position_error_1s_median_m_within_20m',
-            'position_error_2s_median_m_within_20m',
+            'position_error_2s_median_m_within_20m', 'position_error_1s_median_m_track_age_1s',
             'heading_error_median_deg', 'speed_error_median_mps', 'ms_per_update']
 
     def fmt(v):

@@ -37,7 +37,7 @@ class CollisionParams:
     p_warning: float = 0.55           # 0-1.
     ttc_caution_s: float = 3.0        # CAUTION (<= horizon). 0-10.
     p_caution: float = 0.15           # 0-1.
-    raise_frames: int = 2             # consecutive frames a higher level must hold to be shown. 1-20.
+    raise_frames: int = 2             # frames in a row a higher level must hold to show. 1-20.
     hold_s: float = 0.5               # a shown level lasts at least this long, s. 0-5.
     p_hysteresis: float = 0.1         # a shown level stays while p >= threshold - this. 0-0.5.
     ttc_hysteresis_s: float = 0.3     # ... and TTC <= threshold + this, s. 0-3.
@@ -187,7 +187,7 @@ class _LevelState:
 
 
 class WarningHysteresis:
-    """Per-cyclist shown levels: raise after raise_frames frames, lower after hold_s without support.
+    """Per-cyclist shown levels: raised after raise_frames frames, lowered after hold_s unsupported.
 
     A higher level is shown once its raw condition held raise_frames frames in a row (the lowest
     level reached in that run). A shown level is kept while the relaxed condition (thresholds

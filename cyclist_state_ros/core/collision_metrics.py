@@ -24,8 +24,10 @@ from cyclist_state_ros.core.types import LEVEL_WARNING
 from cyclist_state_ros.core.wheel_geometry import wrap_angle
 
 HORIZONS_S = (0.0, 1.0, 2.0)
-NEAR_RANGE_M = 20.0  # the errors are also reported for cyclists this close (monocular range error
-# grows with the square of the distance)
+# Position errors are also reported for cyclists this close (monocular range error grows with the
+# square of the distance) and for tracks at least this old (a new track's velocity is its prior).
+NEAR_RANGE_M = 20.0
+SETTLED_AGE_S = 1.0
 
 
 @dataclass
@@ -76,8 +78,10 @@ class SequenceResult:
     cyclist_false_alarms: int = 0
     clear_cyclists: int = 0
     position_errors: dict[float, list[float]] = field(default_factory=dict)
-    # The true cyclist's distance from base_link's origin for each entry of position_errors.
+    # The true cyclist's distance from base_link's origin, and the track's age (s since its first
+    # confirmed state), for each entry of position_errors.
     position_ranges: dict[float, list[float]] = field(default_factory=dict)
+    position_ages: dict[float, list[float]] = field(default_factory=dict)
     heading_errors_deg: list[float] = field(default_factory=list)
     speed_errors: list[float] = field(default_factory=list)
     update_ms: list[float] = field(default_factory=list)  # per frame, per cyclist
@@ -115,9 +119,11 @@ def run_sequence(seq: EvalSequence, tracker_params: TrackerParams,
     result = SequenceResult(name=seq.name, scenario=seq.scenario, collides=seq.collides,
                             roles=dict(seq.roles),
                             position_errors={h: [] for h in HORIZONS_S},
-                            position_ranges={h: [] for h in HORIZONS_S})
+                            position_ranges={h: [] for h in HORIZONS_S},
+                            position_ages={h: [] for h in HORIZONS_S})
     collisions = seq.collision_times
     first_warning: dict[str, float] = {}
+    first_seen: dict[str, float] = {}
     warned_clear: set[str] = set()
     # World positions of the true cyclists per frame time, for the horizon errors.
     truth_world = [{c.trackid: _to_world(np.array([c.x, c.y]), f.ego_pose) for c in f.cyclists}
@@ -141,6 +147,8 @@ def run_sequence(seq: EvalSequence, tracker_params: TrackerParams,
             result.false_alarm = True
         states_xy = np.array([[s.x, s.y] for s in step.states]).reshape(-1, 2)
         truth_xy = np.array([[c.x, c.y] for c in f.cyclists]).reshape(-1, 2)
+        for s in step.states:
+            first_seen.setdefault(s.id, f.time)
         for si, ti in _match(states_xy, truth_xy, match_gate):
             s, c = step.states[si], f.cyclists[ti]
             w = level_by_id.get(s.id)
@@ -172,6 +180,7 @@ def run_sequence(seq: EvalSequence, tracker_params: TrackerParams,
                     pred = np.array([s.x + s.vx * h, s.y + s.vy * h])
                 result.position_errors[h].append(float(np.linalg.norm(pred - true_xy)))
                 result.position_ranges[h].append(math.hypot(c.x, c.y))
+                result.position_ages[h].append(f.time - first_seen[s.id])
     for trackid, t_col in collisions.items():
         if t_col is None:
             result.clear_cyclists += 1
@@ -216,6 +225,10 @@ def summarize(results: list[SequenceResult], min_lead_s: float = 1.0) -> dict:
                                                    r.position_ranges.get(h, []))
                 if d <= NEAR_RANGE_M]
         out[f'position_error_{h:g}s_median_m_within_{NEAR_RANGE_M:g}m'] = _median(near)
+        settled = [e for r in results for e, a in zip(r.position_errors.get(h, []),
+                                                      r.position_ages.get(h, []))
+                   if a >= SETTLED_AGE_S]
+        out[f'position_error_{h:g}s_median_m_track_age_{SETTLED_AGE_S:g}s'] = _median(settled)
     heading = [e for r in results for e in r.heading_errors_deg]
     speed = [e for r in results for e in r.speed_errors]
     ms = [m for r in results for m in r.update_ms]

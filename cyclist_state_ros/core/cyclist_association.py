@@ -92,16 +92,10 @@ def _circular_mean(angles: list[float], sigmas: list[float]) -> tuple[float, flo
     return float(wrap_angle(mean)), float(1.0 / math.sqrt(np.sum(w)))
 
 
-def _closest(candidates: np.ndarray, target: float, mod_pi: bool) -> int:
-    diff = wrap_angle(candidates - target)
-    if mod_pi:
-        diff = wrap_angle(2.0 * diff) / 2.0
-    return int(np.argmin(np.abs(diff)))
-
-
 def _measurement(wheels: WheelsOnGround, idx: list[int], labels: np.ndarray,
                  params: PairingParams) -> CyclistMeasurement:
-    common = dict(wheel_bearing=wheels.bearing[idx].copy(), wheel_ratio=wheels.axis_ratio[idx].copy(),
+    common = dict(wheel_bearing=wheels.bearing[idx].copy(),
+                  wheel_ratio=wheels.axis_ratio[idx].copy(),
                   wheel_ratio_sigma=wheels.ratio_sigma[idx].copy(),
                   wheel_cos_elevation=wheels.cos_elevation[idx].copy(),
                   candidates=wheels.heading_candidates(idx[0]),
@@ -175,7 +169,8 @@ def pair_wheels(wheels: WheelsOnGround, labels: np.ndarray | None = None,
     def pair_cost(i: int, j: int) -> float:
         if labels[i] != WHEEL_UNKNOWN and labels[i] == labels[j]:
             return math.inf
-        if abs(math.log(wheels.semi_major_px[i] / wheels.semi_major_px[j])) > params.max_log_size_ratio:
+        size_ratio = wheels.semi_major_px[i] / wheels.semi_major_px[j]
+        if abs(math.log(size_ratio)) > params.max_log_size_ratio:
             return math.inf
         vec = wheels.xy[j] - wheels.xy[i]
         dist = float(np.linalg.norm(vec))
@@ -184,13 +179,17 @@ def pair_wheels(wheels: WheelsOnGround, labels: np.ndarray | None = None,
         excess = max(params.wheelbase_min - dist, dist - params.wheelbase_max, 0.0)
         if excess > params.wheelbase_gate_sigma * sigma:
             return math.inf
-        return (excess / sigma) ** 2 + ((dist - params.wheelbase_mean) / max(sigma, 0.1)) ** 2 * 1e-2
+        # Outside the plausible range: the squared excess in std; inside, a weak pull to the
+        # mean wheelbase only breaks ties between otherwise equal pairings.
+        tie_break = 1e-2 * ((dist - params.wheelbase_mean) / max(sigma, 0.1)) ** 2
+        return (excess / sigma) ** 2 + tie_break
 
     for g in sorted(set(int(groups[i]) for i in valid) - {-1}):
         members = [i for i in valid if groups[i] == g]
         if len(members) == 1:
             continue  # a lone grouped wheel may still pair geometrically below
-        best = min(((pair_cost(i, j), i, j) for a, i in enumerate(members) for j in members[a + 1:]),
+        best = min(((pair_cost(i, j), i, j)
+                    for a, i in enumerate(members) for j in members[a + 1:]),
                    default=(math.inf, -1, -1))
         if len(members) == 2 and not math.isfinite(best[0]):
             # The detector says these belong together; trust it unless the labels clash.

@@ -15,7 +15,8 @@ from cyclist_state_ros.core.ego import EgoVehicle
 from cyclist_state_ros.core.tracking import FILTERS, FilterParams, TrackerParams
 from cyclist_state_ros.core.wheel_geometry import WheelGeometryParams
 
-DEFAULT_PARAM_FILE = Path(__file__).resolve().parents[2] / 'config' / 'collision_predictor.param.yaml'
+DEFAULT_PARAM_FILE = (Path(__file__).resolve().parents[2] / 'config'
+                      / 'collision_predictor.param.yaml')
 
 
 @dataclass(frozen=True)
@@ -33,7 +34,8 @@ _GROUPS = {'geometry': WheelGeometryParams, 'pairing': PairingParams, 'life': Tr
            'ego': EgoVehicle}
 
 
-def _p(group: str, field: str, low: float | None, high: float | None, description: str) -> ParamSpec:
+def _p(group: str, field: str, low: float | None, high: float | None,
+       description: str) -> ParamSpec:
     name = f'{group}.{field}' if group != 'tracker' else f'tracking.{field}'
     return ParamSpec(name, group, field, low, high, description)
 

@@ -40,7 +40,7 @@ class FilterParams:
     max_speed: float = 12.0           # particle prior on speed is U(0, max_speed / 2), m/s. 1-40.
     n_particles: int = 1000           # particle filter size. 50-20000.
     ct_switch_updates: int = 4        # CT starts after this many CV updates (heading known). 2-50.
-    heading_update: bool = True       # use the geometric heading (resolved by motion) as a measurement
+    heading_update: bool = True       # geometric heading (resolved by motion) as a measurement
     min_speed_for_heading: float = 1.0  # below it, the heading is the geometric one, m/s. 0-5.
     half_wheelbase: float = 0.525     # single wheel -> cyclist centre offset, m. 0.2-1.
     seed: int = 0                     # particle filter random seed
@@ -53,7 +53,7 @@ class FilterParams:
 
 
 def ego_displacement(speed: float, yaw_rate: float, dt: float) -> tuple[float, float, float]:
-    """Ego pose change (dx, dy, dyaw) over dt, in the old base_link, at constant speed and yaw rate."""
+    """Ego pose change (dx, dy, dyaw) over dt in the old base_link, constant speed and yaw rate."""
     dyaw = yaw_rate * dt
     if abs(yaw_rate) < 1e-6:
         return speed * dt, 0.0, dyaw
@@ -88,7 +88,7 @@ def ct_propagate(xy: np.ndarray, heading: np.ndarray, speed: np.ndarray, omega: 
 
 @dataclass
 class MotionSamples:
-    """Cyclist motion hypotheses for prediction: (n, 2) positions, (n,) heading, speed, turn rate."""
+    """Cyclist motion hypotheses: (n, 2) positions, (n,) heading, speed and turn rate."""
 
     xy: np.ndarray
     heading: np.ndarray

@@ -77,8 +77,8 @@ class WheelsOnGround:
 
     xy, cov: fused ground point and its 2x2 covariance (base_link); contact_xy/_cov and size_xy/_cov
     the two estimates before fusion. axis_ratio = |n . d|, bearing = azimuth of the line of sight
-    from the camera, cos_elevation of that line, ratio_sigma the ratio's std; delta, delta_sigma: |heading - bearing| folded into
-    [0, pi/2] and its std. semi_major_px for size checks in pairing. range_m: horizontal range from
+    from the camera, cos_elevation of that line, ratio_sigma the ratio's std; delta, delta_sigma:
+    |heading - bearing| folded into [0, pi/2] and its std. semi_major_px for size checks in pairing. range_m: horizontal range from
     the camera. reason: why a wheel is invalid ('' when valid).
     """
 
@@ -155,7 +155,7 @@ def _information_fuse(xa: np.ndarray, pa: np.ndarray, xb: np.ndarray,
 
 def wheels_on_ground(ellipses: list[Ellipse], camera: CameraModel,
                      params: WheelGeometryParams = WheelGeometryParams()) -> WheelsOnGround:
-    """Ground points, covariances and heading cues of the wheels behind the ellipses (vectorised)."""
+    """Ground points, covariances and heading cues of the wheels behind the ellipses."""
     e = _ellipse_arrays(ellipses)
     n = len(e)
     reason = [''] * n
@@ -165,8 +165,8 @@ def wheels_on_ground(ellipses: list[Ellipse], camera: CameraModel,
     safe = np.where(finite[:, None], e, np.array([1.0, 1.0, 10.0, 10.0, 0.0]))
     small = finite & ((safe[:, 3] <= 0.0) | (safe[:, 2] < params.min_semi_major_px))
     for i in np.flatnonzero(small):
-        reason[i] = (f'degenerate ellipse (semi-axes {e[i, 2]:.2f}, {e[i, 3]:.2f} px; need minor > 0 '
-                     f'and major >= {params.min_semi_major_px} px)')
+        reason[i] = (f'degenerate ellipse (semi-axes {e[i, 2]:.2f}, {e[i, 3]:.2f} px; need '
+                     f'minor > 0 and major >= {params.min_semi_major_px} px)')
     safe[small, 2:4] = 10.0
     ok = finite & ~small
 
@@ -190,8 +190,8 @@ def wheels_on_ground(ellipses: list[Ellipse], camera: CameraModel,
 
     # (b) apparent size: pull the image ellipse back onto the plane perpendicular to the ray.
     centres = safe[:, :2]
-    d_opt = np.stack([(centres[:, 0] - camera.cx) / camera.fx, (centres[:, 1] - camera.cy) / camera.fy,
-                      np.ones(n)], axis=1)
+    d_opt = np.stack([(centres[:, 0] - camera.cx) / camera.fx,
+                      (centres[:, 1] - camera.cy) / camera.fy, np.ones(n)], axis=1)
     d_opt /= np.linalg.norm(d_opt, axis=1, keepdims=True)
     r_opt = camera.rotation_base_from_optical  # columns: optical axes in base_link
     up_opt = r_opt.T @ np.array([0.0, 0.0, 1.0])
@@ -238,8 +238,8 @@ def wheels_on_ground(ellipses: list[Ellipse], camera: CameraModel,
         reason[i] = f'wheel at {range_m[i]:.1f} m, beyond max_range {params.max_range} m'
     ok &= ~far
     # The size estimate sits behind the camera only for nonsense ellipses.
-    behind = ok & ((g0 - camera.position[:2]) @ np.array([math.cos(camera.yaw), math.sin(camera.yaw)])
-                   <= 0.0)
+    forward = np.array([math.cos(camera.yaw), math.sin(camera.yaw)])
+    behind = ok & ((g0 - camera.position[:2]) @ forward <= 0.0)
     for i in np.flatnonzero(behind):
         reason[i] = 'ground point behind the camera'
     ok &= ~behind
@@ -263,6 +263,7 @@ def wheels_on_ground(ellipses: list[Ellipse], camera: CameraModel,
     for arr in (cov, contact_cov, size_cov):
         arr[~ok] = np.nan
     return WheelsOnGround(valid=ok, xy=xy, cov=cov, contact_xy=g0, contact_cov=contact_cov,
-                          size_xy=size_xy, size_cov=size_cov, axis_ratio=ratio, ratio_sigma=ratio_sigma, bearing=bearing,
+                          size_xy=size_xy, size_cov=size_cov, axis_ratio=ratio,
+                          ratio_sigma=ratio_sigma, bearing=bearing,
                           cos_elevation=cos_elev, delta=delta, delta_sigma=delta_sigma,
                           semi_major_px=safe[:, 2], range_m=range_m, reason=reason)

@@ -7,8 +7,8 @@ circle, projected exactly (CameraModel.project_circle; the same ellipses as the 
 < 0.1 px); its visible fraction counts only the image border. With render_truth the renderer's
 own per-frame truth is used, which also counts occlusion by riders and other cyclists (slower:
 every frame is rendered).
-Bags: /ground_truth/ellipses (with the wheel labels), /ground_truth/states, /ground_truth/collisions,
-/vehicle/odometry and /camera/camera_info; or the wheel detector + ellipse fitter on
+Bags: /ground_truth/ellipses (with the wheel labels), /ground_truth/states,
+/ground_truth/collisions, /vehicle/odometry and /camera/camera_info; or the wheel detector + ellipse fitter on
 /camera/image_raw for --source pipeline.
 Ground-truth ellipses are fed with Gaussian noise on every parameter (angle noise scaled by the
 semi-major axis) so the evaluation is not of a noiseless oracle.

@@ -1,13 +1,13 @@
 """collision_predictor: wheel ellipses -> tracked cyclist states and collision warnings.
 
-| direction | topic (parameter)                                    | type                                     |
-|-----------|------------------------------------------------------|------------------------------------------|
-| in        | /cyclist/ellipses (ellipses_topic)                   | cyclist_state_msgs/WheelEllipseArray     |
-| in        | /camera/camera_info (camera_info_topic)              | sensor_msgs/CameraInfo (intrinsics)      |
-| in        | /vehicle/odometry (odometry_topic)                   | nav_msgs/Odometry (twist in base_link)   |
-| out       | /cyclist/states (states_topic)                       | cyclist_state_msgs/CyclistStateArray     |
-| out       | /cyclist/collision_warnings (warnings_topic)         | cyclist_state_msgs/CollisionWarningArray |
-| out       | /diagnostics                                         | rate, processing time, skipped inputs    |
+| dir | topic (parameter)                            | type                                     |
+|-----|----------------------------------------------|------------------------------------------|
+| in  | /cyclist/ellipses (ellipses_topic)           | cyclist_state_msgs/WheelEllipseArray     |
+| in  | /camera/camera_info (camera_info_topic)      | sensor_msgs/CameraInfo (intrinsics)      |
+| in  | /vehicle/odometry (odometry_topic)           | nav_msgs/Odometry (twist in base_link)   |
+| out | /cyclist/states (states_topic)               | cyclist_state_msgs/CyclistStateArray     |
+| out | /cyclist/collision_warnings (warnings_topic) | cyclist_state_msgs/CollisionWarningArray |
+| out | /diagnostics                                 | rate, processing time, skipped inputs    |
 
 Both outputs carry the ellipse array's stamp with frame_id base_link. The camera mounting comes
 from the camera.* parameters, the intrinsics from CameraInfo (until one arrives, ellipse arrays are
@@ -84,7 +84,8 @@ class CollisionPredictorNode(Node):
                                  qos, event_callbacks=subscription_events(
                                      self, topics['camera_info_topic']))
         self.create_subscription(Odometry, topics['odometry_topic'], self._on_odometry, qos,
-                                 event_callbacks=subscription_events(self, topics['odometry_topic']))
+                                 event_callbacks=subscription_events(
+                                     self, topics['odometry_topic']))
         self.create_subscription(WheelEllipseArray, topics['ellipses_topic'], self._on_ellipses,
                                  qos, event_callbacks=subscription_events(
                                      self, topics['ellipses_topic']))
