@@ -112,10 +112,10 @@ def bicycle_primitives(spec: BicycleSpec, pose: BicyclePose, index: int, light: 
                                  spec.spokes, phase=pose.wheel_angle)
             hub_pts = circle_points(center, e1, e2, 0.03, spec.spokes,
                                     phase=pose.wheel_angle + 0.35)
-            for a, b in zip(hub_pts, ends):
-                prims.append(Primitive('tube', [np.stack([a, b])], _shade((170, 170, 170), light),
-                                       SPOKE, radius=0.0012, min_px=1.0, casts_shadow=False,
-                                       group=wi, order=0))
+            pairs = np.stack([hub_pts, ends], axis=1).reshape(-1, 3)
+            prims.append(Primitive('segments', [pairs], _shade((170, 170, 170), light), SPOKE,
+                                   radius=0.0012, min_px=1.0, casts_shadow=False, group=wi,
+                                   order=0))
         elif spec.spokes == 0:  # disc or tri-spoke wheel: three wide blades
             ends = circle_points(center, e1, e2, R - spec.tyre_height, 3, phase=pose.wheel_angle)
             for b in ends:

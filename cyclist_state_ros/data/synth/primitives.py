@@ -23,7 +23,8 @@ TYRE, RIM, SPOKE, HUB, FRAME, RIDER, OBJECT = 'tyre', 'rim', 'spoke', 'hub', 'fr
 
 @dataclass
 class Primitive:
-    """kind: 'poly' (filled, contours may be holes), 'tube' (thick polyline), 'sphere' (disc)."""
+    """kind: 'poly' (filled, contours may be holes), 'tube' (thick polyline), 'sphere' (disc),
+    'segments' (many thin straight lines: points[0] is (2N, 3) endpoint pairs)."""
 
     kind: str
     points: list[np.ndarray]  # poly: contours (N, 3); tube: one (N, 3) polyline; sphere: (1, 3)
@@ -36,6 +37,7 @@ class Primitive:
     # Parts of one wheel share the hub's depth when sorted, drawn in `order` (spokes under tyre).
     group: int | None = None
     order: int = 0
+    holes: bool = True  # poly: contours after the first are holes (else all are outlines)
 
 
 @dataclass
@@ -53,6 +55,7 @@ class Projected:
     owner: int = -1
     group: int | None = None
     order: int = 0
+    holes: bool = True
 
 
 def _clip_polygon_near(pc: np.ndarray, near: float) -> np.ndarray:
@@ -101,10 +104,39 @@ def _to_pixels(camera: CameraModel, pc: np.ndarray) -> np.ndarray:
                      camera.fy * pc[:, 1] / pc[:, 2] + camera.cy], axis=1)
 
 
+_POSE_CACHE: dict[int, tuple[CameraModel, np.ndarray, np.ndarray]] = {}
+
+
+def _camera_pose(camera: CameraModel) -> tuple[np.ndarray, np.ndarray]:
+    """Rotation and position of the camera, computed once per camera object."""
+    hit = _POSE_CACHE.get(id(camera))
+    if hit is None or hit[0] is not camera:
+        hit = (camera, camera.rotation_base_from_optical, camera.position)
+        if len(_POSE_CACHE) > 64:
+            _POSE_CACHE.clear()
+        _POSE_CACHE[id(camera)] = hit
+    return hit[1], hit[2]
+
+
 def project_primitive(camera: CameraModel, prim: Primitive, owner: int = -1) -> Projected | None:
     """Project and near-clip one primitive; None when nothing of it is in front of the camera."""
-    rot = camera.rotation_base_from_optical
-    pos = camera.position
+    rot, pos = _camera_pose(camera)
+    if prim.kind == 'segments':
+        # Many thin straight lines at once (spokes): (2N, 3) endpoints; lines reaching behind
+        # the near plane are dropped, not clipped.
+        pc = (prim.points[0] - pos) @ rot
+        pc = pc.reshape(-1, 2, 3)
+        pc = pc[(pc[:, :, 2] >= NEAR).all(axis=1)]
+        if len(pc) == 0:
+            return None
+        uv = _to_pixels(camera, pc.reshape(-1, 3)).reshape(-1, 2, 2)
+        depth = float(pc[:, :, 2].mean())
+        width_px = max(2.0 * camera.fx * prim.radius / depth, prim.min_px)
+        flat = uv.reshape(-1, 2)
+        bbox = (float(flat[:, 0].min()), float(flat[:, 1].min()), float(flat[:, 0].max()),
+                float(flat[:, 1].max()))
+        return Projected('tube', list(uv), prim.color, prim.part, width_px, depth, bbox,
+                         prim.wheel_key, owner, prim.group, prim.order)
     if prim.kind == 'sphere':
         pc = (prim.points[0].reshape(1, 3) - pos) @ rot
         if pc[0, 2] < NEAR + prim.radius:
@@ -137,7 +169,7 @@ def project_primitive(camera: CameraModel, prim: Primitive, owner: int = -1) -> 
     bbox = (float(allp[:, 0].min() - pad), float(allp[:, 1].min() - pad),
             float(allp[:, 0].max() + pad), float(allp[:, 1].max() + pad))
     return Projected(prim.kind, contours, prim.color, prim.part, width_px, depth, bbox,
-                     prim.wheel_key, owner, prim.group, prim.order)
+                     prim.wheel_key, owner, prim.group, prim.order, prim.holes)
 
 
 def _fixed(pts: np.ndarray, offset: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:
@@ -147,14 +179,15 @@ def _fixed(pts: np.ndarray, offset: tuple[float, float] = (0.0, 0.0)) -> np.ndar
 
 # cv2's anti-aliased fillPoly paints ~0.6 px beyond the true outline (and LINE_8 fills every
 # pixel whose centre is within 0.5 px); contours are moved inward by these amounts so the drawn
-# edge (50 % coverage) lies on the exact geometry, e.g. on the ground-truth wheel ellipse.
+# edge (50 % coverage) lies on the exact geometry of the tyres and rims, whose outlines are the
+# ground-truth wheel ellipses (other parts keep cv2's outline: they carry no ground truth).
 AA_FILL_GROWTH = 0.62
 HARD_FILL_GROWTH = 0.5
 
 
 def _signed_area(c: np.ndarray) -> float:
     x, y = c[:, 0], c[:, 1]
-    return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
+    return 0.5 * float(x[:-1] @ y[1:] - x[1:] @ y[:-1] + x[-1] * y[0] - x[0] * y[-1])
 
 
 def offset_contour(c: np.ndarray, inward: float) -> np.ndarray:
@@ -164,8 +197,10 @@ def offset_contour(c: np.ndarray, inward: float) -> np.ndarray:
     area = _signed_area(c)
     if abs(area) < 1e-9:
         return c
-    prev_pt, next_pt = np.roll(c, 1, axis=0), np.roll(c, -1, axis=0)
-    tangent = next_pt - prev_pt
+    tangent = np.empty_like(c)
+    tangent[1:-1] = c[2:] - c[:-2]
+    tangent[0] = c[1] - c[-1]
+    tangent[-1] = c[0] - c[-2]
     norm = np.linalg.norm(tangent, axis=1, keepdims=True)
     tangent = tangent / np.maximum(norm, 1e-12)
     # Interior is to the left of the direction of travel for positive (y-down: clockwise) area.
@@ -180,10 +215,13 @@ def rasterize(target: np.ndarray, proj: Projected, color=None, offset=(0.0, 0.0)
     col = proj.color if color is None else color
     line = cv2.LINE_AA if antialias else cv2.LINE_8
     if proj.kind == 'poly':
-        growth = AA_FILL_GROWTH if antialias else HARD_FILL_GROWTH
-        # The first contour is the outline, later ones are holes (grown, not shrunk).
-        contours = [offset_contour(c, growth if i == 0 else -growth)
-                    for i, c in enumerate(proj.contours)]
+        contours = proj.contours
+        if proj.part in (TYRE, RIM):
+            # Exact outlines where the ground truth is measured: the first contour is the
+            # outline, later ones are holes (grown, not shrunk). Other parts skip the cost.
+            growth = AA_FILL_GROWTH if antialias else HARD_FILL_GROWTH
+            contours = [offset_contour(c, growth if i == 0 or not proj.holes else -growth)
+                        for i, c in enumerate(contours)]
         cv2.fillPoly(target, [_fixed(c, offset) for c in contours], col, line, SHIFT)
     elif proj.kind == 'tube':
         thickness = int(round(proj.width_px))

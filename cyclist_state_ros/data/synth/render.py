@@ -30,7 +30,7 @@ from cyclist_state_ros.core.types import Ellipse, WHEEL_FRONT, WHEEL_REAR
 from cyclist_state_ros.data.groundtruth import CyclistTruth, EgoTruth, FrameTruth, WheelTruth
 from cyclist_state_ros.data.synth.bicycle import BicyclePose, bicycle_primitives, circle_n_for
 from cyclist_state_ros.data.synth.geometry import world_to_base, world_to_road
-from cyclist_state_ros.data.synth.primitives import (RIM, TYRE, Primitive, Projected,
+from cyclist_state_ros.data.synth.primitives import (NEAR, RIM, TYRE, Primitive, Projected,
                                                      bbox_intersects, project_primitive,
                                                      rasterize)
 from cyclist_state_ros.data.synth.scenarios import SceneSpec
@@ -118,14 +118,18 @@ class SequenceRenderer:
         dist = np.hypot(pts[:, 0] - camera.x, pts[:, 1] - camera.y)
         ground = hits & (dist < 400.0)
         self.ground = ground.reshape(h, w)
-        self.ground_x = np.where(ground, pts[:, 0], 0.0).reshape(h, w).astype(np.float32)
-        self.ground_y = np.where(ground, pts[:, 1], 0.0).reshape(h, w).astype(np.float32)
+        self.ground_u8 = self.ground.astype(np.uint8)
+        self.ground_index = np.flatnonzero(ground)
+        self.ground_xy = (pts[ground, 0].astype(np.float64), pts[ground, 1].astype(np.float64))
+        self.map_template = np.full((h, w), -10.0, np.float32)
         fog_distance = float(rng.uniform(120, 400) if not self.lighting.overcast
                              else rng.uniform(70, 200))
         dist_img = np.where(ground, dist, 1e6).reshape(h, w)
-        self.haze = (1.0 - np.exp(-dist_img / fog_distance)).astype(np.float32)[:, :, None]
+        self.haze = (1.0 - np.exp(-dist_img / fog_distance)).astype(np.float32)
+        self.clear_weight = (1.0 - self.haze).astype(np.float32)
         # Far texture from the blurred copy: texel footprint grows with distance.
-        self.far_weight = np.clip((dist_img - 15.0) / 40.0, 0, 1).astype(np.float32)[:, :, None]
+        self.far_weight = np.clip((dist_img - 15.0) / 40.0, 0, 1).astype(np.float32)
+        self.near_weight = (1.0 - self.far_weight).astype(np.float32)
         # Horizon row at the image centre column.
         horizon_rows = np.where(self.ground.any(axis=0), np.argmax(self.ground, axis=0), h)
         self.horizon_row = float(np.median(horizon_rows))
@@ -135,6 +139,8 @@ class SequenceRenderer:
                                       self.lighting)
         self.haze_color = np.mean(self.sky[max(int(self.horizon_row) - 3, 0):
                                            max(int(self.horizon_row), 1)], axis=(0, 1))
+        self.haze_image = np.empty((h, w, 3), np.uint8)
+        self.haze_image[:] = np.clip(self.haze_color, 0, 255).astype(np.uint8)
         self.photo = None
         if backgrounds:
             self.photo = self._load_photo(rng, backgrounds)
@@ -174,27 +180,28 @@ class SequenceRenderer:
             # Slow zoom toward the horizon point: the road seems to come closer.
             zoom = 1.0 + 0.012 * self.scene.ego_motion.speed * t
             m = cv2.getRotationMatrix2D((cam.cx, self.horizon_row), 0.0, zoom)
-            return cv2.warpAffine(self.photo, m, (w, h), borderMode=cv2.BORDER_REFLECT).astype(np.float32)
+            return cv2.warpAffine(self.photo, m, (w, h), borderMode=cv2.BORDER_REFLECT)
         col0 = int(round(self.pano_margin - cam.fx * eyaw))
         col0 = int(np.clip(col0, 0, self.sky.shape[1] - w))
-        image = self.sky[:, col0:col0 + w].astype(np.float32)
+        image = np.ascontiguousarray(self.sky[:, col0:col0 + w])
         c, s = math.cos(eyaw), math.sin(eyaw)
-        wx = ex + c * self.ground_x - s * self.ground_y
-        wy = ey + s * self.ground_x + c * self.ground_y
+        gx, gy = self.ground_xy
+        wx = ex + c * gx - s * gy
+        wy = ey + s * gx + c * gy
         road_s, road_d = world_to_road(wx, wy, self.scene.road.curvature)
         tex = self.texture
-        map_x = ((road_d - tex.d0) / tex.resolution).astype(np.float32)
-        map_y = ((road_s - tex.s0) / tex.resolution).astype(np.float32)
-        map_x[~self.ground] = -10
+        map_x = self.map_template.copy()
+        map_y = self.map_template.copy()
+        map_x.flat[self.ground_index] = (road_d - tex.d0) / tex.resolution
+        map_y.flat[self.ground_index] = (road_s - tex.s0) / tex.resolution
+        border = self.haze_color.tolist()
         near = cv2.remap(tex.image, map_x, map_y, cv2.INTER_LINEAR,
-                         borderMode=cv2.BORDER_CONSTANT, borderValue=self.haze_color.tolist())
+                         borderMode=cv2.BORDER_CONSTANT, borderValue=border)
         far = cv2.remap(tex.blurred, map_x, map_y, cv2.INTER_LINEAR,
-                        borderMode=cv2.BORDER_CONSTANT, borderValue=self.haze_color.tolist())
-        ground_img = near.astype(np.float32) * (1 - self.far_weight) \
-            + far.astype(np.float32) * self.far_weight
-        ground_img = ground_img * (1 - self.haze) + self.haze_color[None, None, :] * self.haze
-        g = self.ground
-        image[g] = ground_img[g]
+                        borderMode=cv2.BORDER_CONSTANT, borderValue=border)
+        ground_img = cv2.blendLinear(near, far, self.near_weight, self.far_weight)
+        ground_img = cv2.blendLinear(ground_img, self.haze_image, self.clear_weight, self.haze)
+        cv2.copyTo(ground_img, self.ground_u8, image)
         return image
 
     # ------------------------------------------------------------ objects
@@ -234,15 +241,27 @@ class SequenceRenderer:
         c, s = math.cos(eyaw), math.sin(eyaw)
         rot = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
         off = np.array([ex, ey, 0.0])
+        cam = self.camera
+        rot_opt = cam.rotation_base_from_optical
+        tan_x = max(cam.cx, cam.width - cam.cx) / cam.fx
+        tan_y = max(cam.cy, cam.height - cam.cy) / cam.fy
         for obj in self.static.objects:
             cb = world_to_base(obj.center.reshape(1, 2), ex, ey, eyaw)[0]
-            if cb[0] < -15.0:
-                continue  # far behind the car
+            # View culling with the object's bounding sphere (for speed only).
+            pc = (np.array([cb[0], cb[1], obj.radius / 2]) - cam.position) @ rot_opt
+            r = obj.radius
+            if pc[2] + r < NEAR:
+                continue
+            zc = max(pc[2], 1e-3)
+            if pc[2] > r and ((abs(pc[0]) - r * 1.5) / zc > tan_x * 1.05
+                              or (abs(pc[1]) - r * 1.5) / zc > tan_y * 1.05):
+                continue
             prims = []
             for p in obj.primitives:
                 pts = [(q - off) @ rot.T for q in p.points]
                 prims.append(Primitive(p.kind, pts, p.color, p.part, p.radius, p.min_px,
-                                       p.casts_shadow))
+                                       p.casts_shadow, group=p.group, order=p.order,
+                                       holes=p.holes))
             out.append((float(np.hypot(cb[0] - self.camera.x, cb[1] - self.camera.y)), prims))
         return out
 
@@ -285,10 +304,10 @@ class SequenceRenderer:
                     pr = project_primitive(cam, self._shadow_of(p))
                     if pr is not None and bbox_intersects(pr.bbox, (0, 0, w, h)):
                         rasterize(shadow, pr, color=255)
-        shadow_f = (shadow.astype(np.float32) / 255.0 * self.lighting.shadow_strength)
-        shadow_f *= self.ground
-        image *= (1.0 - shadow_f)[:, :, None]
-        image = np.clip(image, 0, 255).astype(np.uint8)
+        if shadow.any():
+            shadow &= self.ground_u8 * 255
+            keep = (255 - shadow.astype(np.float32) * self.lighting.shadow_strength)
+            image = cv2.multiply(image, cv2.merge([keep.astype(np.uint8)] * 3), scale=1 / 255.0)
 
         # Painter's algorithm.
         order: list[Projected] = []

@@ -226,6 +226,14 @@ class StaticObject:
     center: np.ndarray  # world x, y for depth sorting
     name: str
     occluder: bool = True
+    radius: float = 0.0  # bounding sphere around (center, z = radius / 2), for view culling
+
+    def __post_init__(self) -> None:
+        if self.radius == 0.0:
+            pts = np.concatenate([np.concatenate(p.points) for p in self.primitives])
+            extra = max((p.radius for p in self.primitives), default=0.0)
+            c = np.array([self.center[0], self.center[1], 0.0])
+            self.radius = float(np.max(np.linalg.norm(pts - c, axis=1))) + extra
 
 
 @dataclass
@@ -306,13 +314,16 @@ def build_static_scene(rng: np.random.Generator, scene: SceneSpec, lighting: Lig
                     # Windows on the face toward the road.
                     face_d = d_c - side * depth / 2 - side * 0.02
                     win = light(np.array([rng.uniform(30, 90)] * 3) + [10, 5, 0])
+                    windows = []
                     for wz in np.arange(1.2, height - 0.8, rng.uniform(2.8, 3.4)):
                         for ws in np.arange(s + 1.0, s + length - 1.0, rng.uniform(2.0, 3.5)):
                             ss = np.array([ws, ws + 1.2, ws + 1.2, ws])
                             xw, yw = road_to_world(ss, np.full(4, face_d), road.curvature)
                             zw = np.array([wz, wz, wz + 1.3, wz + 1.3])
-                            prims.append(Primitive('poly', [np.stack([xw, yw, zw], 1)], win,
-                                                   OBJECT, casts_shadow=False))
+                            windows.append(np.stack([xw, yw, zw], 1))
+                    if windows:  # one primitive of separate outlines, drawn after the walls
+                        prims.append(Primitive('poly', windows, win, OBJECT, casts_shadow=False,
+                                               holes=False, order=1, group=0))
                     cx, cy = road_to_world(np.array([s + length / 2]), np.array([d_c]),
                                            road.curvature)
                     out.objects.append(StaticObject(prims, np.array([cx[0], cy[0]]), 'building'))
