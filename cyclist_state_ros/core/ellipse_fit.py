@@ -42,6 +42,12 @@ ENCODINGS = ('mono8', 'bgr8', 'rgb8')
 _N_BINS = 16                      # gradient-direction bins (over 2 pi) for validation
 _MIN_HIGH_THRESHOLD = 24.0        # Canny high threshold floor (Sobel units): no edges from noise
 _STRAIGHTNESS_MIN = 0.04          # convexity |offset| / box area below this: a straight segment
+# Box mode ranking: support x (floor + (1 - floor) x IoU of the ellipse's bounds with the box);
+# detector boxes are trained on tyre outer contours, so the box itself is strong evidence.
+BOX_PRIOR_FLOOR = 0.25
+# A concentric larger ellipse (tyre outside the rim) wins with this fraction of the best support:
+# the tyre's outer edge is often weaker (dark rubber on dark road) than the tyre/rim edge.
+OUTER_MIN_RELATIVE_SUPPORT = 0.65
 
 
 @dataclass
@@ -773,21 +779,29 @@ def fit_wheel_ellipse_detailed(image: np.ndarray, box, params: EllipseFitParams 
         return BoxFit(None, f'no candidate fits the box (best support '
                       f'{scored.support.max():.2f})', scored.n_arcs, scored.n_candidates)
     geo, support, iou = scored.geo[usable], scored.support[usable], iou[usable]
-    top = _distinct_best(geo, support * (0.5 + 0.5 * iou), 12)
+    prior = support * (BOX_PRIOR_FLOOR + (1.0 - BOX_PRIOR_FLOOR) * iou)
+    top = _distinct_best(geo, prior, 64)
+    top = top[_cluster(geo[top], prior[top])[:12]]
     geo, support, iou = geo[top], support[top], iou[top]
     geo, support, residual, visible = _refine_batch(geo, support, e, tol=1.5)
     iou = _bbox_iou(geo, box_work)
-    score = support * (0.5 + 0.5 * iou)
+    score = support * (BOX_PRIOR_FLOOR + (1.0 - BOX_PRIOR_FLOOR) * iou)
     good = (support >= params.min_support) & (visible >= 0.5) & (iou >= 0.3)
     if not good.any():
         return BoxFit(None, f'best support {support.max():.2f} < min_support '
                       f'{params.min_support:.2f}', scored.n_arcs, scored.n_candidates)
     best = int(np.argmax(np.where(good, score, -1.0)))
     # Tyre vs rim: prefer the largest well-supported ellipse concentric with the best one.
-    bcx, bcy, ba, bb, _ = geo[best]
-    concentric = (good & (np.hypot(geo[:, 0] - bcx, geo[:, 1] - bcy) <= 0.25 * bb + 1.0)
-                  & (support >= 0.75 * support[best]) & (geo[:, 2] >= ba)
-                  & (geo[:, 2] <= 1.6 * ba))
+    # The tyre ring's two contours share centre, shape and orientation; the outer one is
+    # 4-40 % larger (tyre height over rim radius).
+    bcx, bcy, ba, bb, bang = geo[best]
+    d_angle = np.abs((geo[:, 4] - bang + np.pi / 2) % np.pi - np.pi / 2)
+    ratio = geo[:, 3] / geo[:, 2]
+    concentric = (good & (np.hypot(geo[:, 0] - bcx, geo[:, 1] - bcy) <= 0.08 * bb + 1.0)
+                  & (np.abs(ratio - bb / ba) <= 0.08) & ((d_angle <= 0.15) | (ratio > 0.9))
+                  & (support >= OUTER_MIN_RELATIVE_SUPPORT * support[best])
+                  & (geo[:, 2] >= 1.04 * ba) & (geo[:, 2] <= 1.4 * ba))
+    concentric[best] = True
     area = geo[:, 2] * geo[:, 3]
     chosen = int(np.argmax(np.where(concentric, area, -1.0))) if concentric.any() else best
     ellipse = _to_ellipse(geo[chosen], scale, (cx0, cy0))

@@ -119,34 +119,38 @@ def _synthetic_wheel_crops(source: str, count: int, seed: int, synth_root: Path 
     yield from _renderer_crops(rng, count, synth_root)
 
 
-def _renderer_crops(rng: np.random.Generator, count: int, synth_root: Path | None):
-    """Wheels of `cyclist-state synth` sequences; boxes = ellipse bounds + margin + jitter."""
+def _renderer_crops(rng: np.random.Generator, count: int, synth_root: Path | None,
+                    min_visible: float = 0.5, min_axis_ratio: float = 0.1):
+    """Wheels of `cyclist-state synth` sequences (ground truth via data/groundtruth.py): boxes are
+    the exact ellipse's bounds + 6 % margin + up to 8 % jitter per side, like a detector's. Skipped,
+    as outside the issue's range: wheels less than `min_visible` visible (occlusion, image border),
+    under 16 px tall, or more edge-on than `min_axis_ratio` (the renderer draws a tyre as a flat
+    ring, so at ratio 0.03 it is a 1-2 px line)."""
     from cyclist_state_ros.core.ellipse import ellipse_bounding_box
     from cyclist_state_ros.data.groundtruth import read_ground_truth
-    if synth_root is None or not synth_root.is_dir():
+    from cyclist_state_ros.data.tdcb import tdcb_path
+    if synth_root is None or not (synth_root / 'groundtruth').is_dir():
         raise SystemExit('--synth-root DIR (output of `cyclist-state synth --out DIR`) is needed '
                          'for --synthetic renderer')
     produced = 0
-    for truth_path in sorted(synth_root.rglob('*.json')):
-        try:
-            truth = read_ground_truth(truth_path)
-        except (ValueError, KeyError, TypeError):
-            continue
+    for truth_path in sorted((synth_root / 'groundtruth').rglob('*_groundtruth.json')):
+        split = truth_path.parent.parent.name
+        truth = read_ground_truth(truth_path)
         for frame in truth.frames:
-            image_path = truth_path.parent / frame.image if hasattr(frame, 'image') else None
-            if image_path is None or not image_path.is_file():
-                continue
+            image_path = tdcb_path(synth_root, 'leftImg8bit', split, truth.sequence, frame.frame)
             image = cv2.imread(str(image_path), cv2.IMREAD_COLOR)
+            if image is None:
+                raise SystemExit(f'{image_path}: missing or unreadable')
             for wheel in frame.wheels:
-                e = wheel.ellipse
-                x0, y0, x1, y1 = ellipse_bounding_box(e)
-                if y1 - y0 < 16 or x0 < 0 or y0 < 0 or x1 > image.shape[1] or y1 > image.shape[0]:
+                x0, y0, x1, y1 = ellipse_bounding_box(wheel.ellipse)
+                ratio = wheel.ellipse.semi_minor / wheel.ellipse.semi_major
+                if wheel.visible_fraction < min_visible or y1 - y0 < 16 or ratio < min_axis_ratio:
                     continue
                 bw, bh = x1 - x0, y1 - y0
                 jit = rng.uniform(-0.08, 0.08, size=4) * np.array([bw, bh, bw, bh])
                 box = (x0 - 0.06 * bw + jit[0], y0 - 0.06 * bh + jit[1],
                        x1 + 0.06 * bw + jit[2], y1 + 0.06 * bh + jit[3])
-                yield image, box, e
+                yield image, box, wheel.ellipse
                 produced += 1
                 if produced >= count:
                     return
