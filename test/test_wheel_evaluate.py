@@ -100,3 +100,28 @@ def test_missing_inputs_are_named(wheel_images, tmp_path, capsys):
     assert rc == 2 and 'wheel_0.png' in capsys.readouterr().err
     rc = cli_main(['evaluate', 'wheels', '--images', str(tmp_path / 'nope')])
     assert rc == 2 and 'nope' in capsys.readouterr().err
+
+
+def test_synthetic_root_mode_ignores_hardly_visible_wheels(tmp_path, monkeypatch, capsys):
+    from cyclist_state_ros.training.wheel_data import read_training_source
+
+    root = tmp_path / 'synth'
+    assert cli_main(['synth', '--scenario', 'multi', '--frames', '2', '--seed', '5', '--out',
+                     str(root), '--width', '512', '--height', '256']) == 0
+    capsys.readouterr()
+    images = read_training_source(root)
+    queue, n_demanded = [], 0
+    for image in images:
+        heights = (image.boxes[:, 3] - image.boxes[:, 1]) * 2048 / 512
+        demanded = (image.visible >= 0.5) & (heights >= 10)
+        n_demanded += int(demanded.sum())
+        # Report every wheel, the ignored ones too: those must not count as false.
+        queue.append([as_detection(tuple(b)) for b in image.boxes])
+    assert n_demanded > 0
+    ReplayDetector.queue = queue
+    monkeypatch.setattr(wheel_detector_module, 'WheelDetector', ReplayDetector)
+    assert cli_main(['evaluate', 'wheels', '--synthetic', str(root), '--no-ellipses']) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result['n_gt'] == n_demanded
+    assert result['detection']['precision'] == 1.0 and result['detection']['recall'] == 1.0
+    assert cli_main(['evaluate', 'wheels', '--synthetic', str(root), '--images', str(root)]) == 2
