@@ -36,7 +36,7 @@ def test_tyre_alone_edges_lie_on_the_ground_truth_ellipse(x, y, heading, steer) 
                        crank_angle=1.0)
     depth = math.hypot(x - CAM.x, y - CAM.y)
     n = circle_n_for(CAM.fx * bike.wheel_diameter / 2 / depth)
-    prims, wheels = bicycle_primitives(bike, pose, 0, 1.0, n, True)
+    prims, wheels = bicycle_primitives(bike, pose, 0, 1.0, n)
     for wheel in wheels:
         tyre = next(p for p in prims if p.part == TYRE and p.wheel_key == wheel.key)
         image = np.full((CAM.height, CAM.width, 3), 180, np.uint8)
@@ -109,7 +109,7 @@ def test_visible_fraction_counts_occluders_and_borders() -> None:
     bike = scene.cyclists[0].bike
     pose = BicyclePose(rear_x=8.0, rear_y=0.0, heading=math.pi / 2, steer=0.0, wheel_angle=0.0,
                        crank_angle=0.0)
-    prims, wheels = bicycle_primitives(bike, pose, 0, 1.0, 200, True)
+    prims, wheels = bicycle_primitives(bike, pose, 0, 1.0, 200)
     rear = wheels[0]
     order = [pr for pr in (project_primitive(CAM, p, 0) for p in prims) if pr is not None]
     tyre_pos = next(i for i, pr in enumerate(order) if pr.wheel_key == rear.key)

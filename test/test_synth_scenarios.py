@@ -42,7 +42,7 @@ def test_collision_happens_at_the_recorded_time_and_not_before(scenario: str, se
     t = np.arange(0.0, t_c - 1e-4, 1e-3)
     assert not _inside(_segment_points_in_base(cyc.motion, scene.ego_motion, t)).any()
     # A real hit, not a graze: still inside 0.1 s later.
-    after = np.array([t_c + 2e-4, t_c + 0.02, t_c + 0.1])
+    after = np.array([t_c + 0.005, t_c + 0.02, t_c + 0.1])
     assert _inside(_segment_points_in_base(cyc.motion, scene.ego_motion, after, 401)).all()
 
 

@@ -59,9 +59,13 @@ def _two_link_knee(hip: np.ndarray, foot: np.ndarray, thigh: float, shin: float)
 
 
 def bicycle_primitives(spec: BicycleSpec, pose: BicyclePose, index: int, light: float,
-                       circle_points_n: int, spoke_detail: bool
+                       circle_points_n: int, spoke_alpha: float = 1.0
                        ) -> tuple[list[Primitive], list[WheelCircle]]:
-    """Primitives of bicycle and rider in base_link, plus the two wheel circles."""
+    """Primitives of bicycle and rider in base_link, plus the two wheel circles.
+
+    spoke_alpha (0..1): how visible the spokes are at this image size (they are far thinner
+    than a pixel at a distance; drawn 1 px wide, their colour is faded toward the road's).
+    """
     R = spec.wheel_diameter / 2
     L = spec.wheelbase
     s = spec.rider_scale
@@ -107,13 +111,15 @@ def bicycle_primitives(spec: BicycleSpec, pose: BicyclePose, index: int, light: 
                                circle_points_n)
         key = (index, wi)
         wheels.append(WheelCircle(key, center, normal, R, outer))
-        if spec.spokes and spoke_detail:
+        if spec.spokes and spoke_alpha > 0.05:
+            spoke_col = tuple(int(a * spoke_alpha + b * (1 - spoke_alpha)) for a, b in
+                              zip(_shade((175, 175, 175), light), _shade((95, 95, 95), light)))
             ends = circle_points(center, e1, e2, R - spec.tyre_height - spec.rim_depth * 0.5,
                                  spec.spokes, phase=pose.wheel_angle)
             hub_pts = circle_points(center, e1, e2, 0.03, spec.spokes,
                                     phase=pose.wheel_angle + 0.35)
             pairs = np.stack([hub_pts, ends], axis=1).reshape(-1, 3)
-            prims.append(Primitive('segments', [pairs], _shade((170, 170, 170), light), SPOKE,
+            prims.append(Primitive('segments', [pairs], spoke_col, SPOKE,
                                    radius=0.0012, min_px=1.0, casts_shadow=False, group=wi,
                                    order=0))
         elif spec.spokes == 0:  # disc or tri-spoke wheel: three wide blades
@@ -124,6 +130,11 @@ def bicycle_primitives(spec: BicycleSpec, pose: BicyclePose, index: int, light: 
         prims.append(Primitive('poly', [inner, rim_in], rim_col, RIM, group=wi, order=1))
         prims.append(Primitive('poly', [outer, inner], tyre_col, TYRE, wheel_key=key, group=wi,
                                order=2))
+        if spec.sidewall_color is not None:  # tan or reflective sidewall band inside the tread
+            band_out = circle_points(center, e1, e2, R - 0.35 * spec.tyre_height, circle_points_n)
+            band_in = circle_points(center, e1, e2, R - 0.9 * spec.tyre_height, circle_points_n)
+            prims.append(Primitive('poly', [band_out, band_in], _shade(spec.sidewall_color, light),
+                                   TYRE, group=wi, order=2))
         prims.append(Primitive('sphere', [center.reshape(1, 3)], _shade((90, 90, 90), light),
                                HUB, radius=0.03, casts_shadow=False, group=wi, order=3))
         if spec.has_mudguards:

@@ -168,7 +168,11 @@ class SequenceRenderer:
         cw = int(min(w, h * aspect) * rng.uniform(0.7, 1.0))
         ch = int(cw / aspect)
         x0 = int(rng.integers(0, max(w - cw, 0) + 1))
-        y0 = int(rng.integers(0, max(h - ch, 0) + 1))
+        # Dash-camera photos have their horizon at about 55-62 % of the height: crop so it lands
+        # on this camera's horizon row, so cyclists stand on the photo's road.
+        photo_horizon = h * rng.uniform(0.55, 0.62)
+        y0 = int(round(photo_horizon - self.horizon_row * ch / self.camera.height))
+        y0 = int(np.clip(y0, 0, max(h - ch, 0)))
         crop = np.ascontiguousarray(img[y0:y0 + ch, x0:x0 + cw])
         return cv2.resize(crop, (self.camera.width, self.camera.height),
                           interpolation=cv2.INTER_AREA)
@@ -225,8 +229,10 @@ class SequenceRenderer:
                                heading=st['heading'] - eyaw, steer=st['steer'],
                                wheel_angle=-wheel_angle,
                                crank_angle=cyc.bike.crank_phase - wheel_angle * cyc.bike.gear_ratio)
-            spoke_detail = cam.fx * R / depth > 6.0
-            prims, wheels = bicycle_primitives(cyc.bike, pose, k, light, n, spoke_detail)
+            spoke_px = 2.0 * cam.fx * 0.0012 / depth
+            spoke_alpha = float(np.clip(spoke_px * 2.5, 0.25, 1.0)) if cam.fx * R / depth > 8 \
+                else 0.0
+            prims, wheels = bicycle_primitives(cyc.bike, pose, k, light, n, spoke_alpha)
             prims_all.append(prims)
             wheels_all.append(wheels)
             c, s = math.cos(eyaw), math.sin(eyaw)
@@ -266,15 +272,25 @@ class SequenceRenderer:
         return out
 
     def _shadow_of(self, prim: Primitive) -> Primitive:
+        """The primitive's shadow on the road: its points moved along the sun's rays to z = 0."""
         sun = self.sun_dir
+        if prim.kind == 'sphere':
+            # A ball's shadow is an ellipse stretched along the sun's azimuth.
+            c = prim.points[0].reshape(3)
+            cg = c - (c[2] / sun[2]) * sun
+            along = np.array([sun[0], sun[1], 0.0])
+            along /= max(np.linalg.norm(along), 1e-9)
+            across = np.array([-along[1], along[0], 0.0])
+            t = np.linspace(0.0, 2 * np.pi, 24, endpoint=False)[:, None]
+            pts = cg + prim.radius * (np.cos(t) * across + np.sin(t) * along / sun[2])
+            return Primitive('poly', [pts], (255,), prim.part)
         pts = []
         for q in prim.points:
             q = np.asarray(q, dtype=float)
             pts.append(q - (q[:, 2:3] / sun[2]) * sun[None, :])
-        if prim.kind == 'tube' or prim.kind == 'sphere':
-            return Primitive('tube' if prim.kind == 'tube' else 'sphere', pts, (255,), prim.part,
-                             prim.radius)
-        return Primitive('poly', pts, (255,), prim.part)
+        if prim.kind in ('tube', 'segments'):
+            return Primitive(prim.kind, pts, (255,), prim.part, prim.radius)
+        return Primitive('poly', pts, (255,), prim.part, holes=prim.holes)
 
     # ------------------------------------------------------------ frame
 
@@ -305,6 +321,8 @@ class SequenceRenderer:
                     if pr is not None and bbox_intersects(pr.bbox, (0, 0, w, h)):
                         rasterize(shadow, pr, color=255)
         if shadow.any():
+            # Soft penumbra, and shadows fall on the road only.
+            shadow = cv2.GaussianBlur(shadow, (0, 0), max(w / 1024.0, 0.5))
             shadow &= self.ground_u8 * 255
             keep = (255 - shadow.astype(np.float32) * self.lighting.shadow_strength)
             image = cv2.multiply(image, cv2.merge([keep.astype(np.uint8)] * 3), scale=1 / 255.0)

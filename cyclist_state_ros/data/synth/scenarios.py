@@ -71,6 +71,7 @@ class BicycleSpec:
     head_turn: float  # rad, pose variation
     has_mudguards: bool
     has_basket: bool
+    sidewall_color: tuple[int, int, int] | None = None  # tan or reflective band on the tyre
 
 
 @dataclass
@@ -132,7 +133,9 @@ def sample_bicycle(rng: np.random.Generator) -> BicycleSpec:
         helmet_color=_color(rng) if rng.random() < 0.6 else None,
         crank_phase=float(rng.uniform(0, 2 * math.pi)), gear_ratio=float(rng.uniform(0.35, 0.6)),
         head_turn=float(rng.uniform(-0.4, 0.4)), has_mudguards=bool(rng.random() < 0.3),
-        has_basket=bool(rng.random() < 0.15))
+        has_basket=bool(rng.random() < 0.15),
+        sidewall_color=(None if rng.random() < 0.8 else
+                        ((90, 150, 190) if rng.random() < 0.6 else (170, 170, 170))))
 
 
 def sample_road(rng: np.random.Generator, curvature: float) -> RoadLayout:

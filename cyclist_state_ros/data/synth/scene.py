@@ -191,7 +191,7 @@ def build_sky_panorama(rng: np.random.Generator, width: int, height: int, horizo
     sky = (top * (1 - f) + bottom * f).astype(np.float32) * np.ones((1, width, 1), np.float32)
     # Clouds: wide, flat blobs (noise stretched horizontally), fading toward the horizon.
     scale = float(rng.uniform(0.05, 0.2)) * height
-    clouds = cv2.resize(smooth_noise(rng, (max(int(height / 3), 2), width), scale),
+    clouds = cv2.resize(smooth_noise(rng, (height, max(int(width / 4), 2)), scale),
                         (width, height), interpolation=cv2.INTER_LINEAR)
     cloud_amt = np.clip((clouds - rng.uniform(0.3, 1.5)) * 0.8, 0, 1) * (1 - f[:, :, 0])
     sky = sky * (1 - 0.6 * cloud_amt[:, :, None]) + 240.0 * 0.6 * cloud_amt[:, :, None]
