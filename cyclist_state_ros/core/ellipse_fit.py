@@ -66,6 +66,9 @@ class EllipseFitParams:
     """Ellipses whose perimeter is less supported than this are rejected; in box mode 'no good one'."""
     min_axis_ratio: float = 0.08
     """Smallest semi-minor / semi-major accepted (edge-on wheels go down to about 0.1)."""
+    max_residual: float = 1.5
+    """Largest RMS distance (px of the working image, sub-pixel edges) of an ellipse's backing
+    edge pixels from it; box mode refines with 1.5 px tolerance, so 1.5 leaves it off there."""
     work_size: int = 96
     """Box mode: the crop's longer side is resized to this many px (small crops are upscaled)."""
     box_margin: float = 0.2
@@ -80,6 +83,7 @@ class EllipseFitParams:
         'max_arc_residual': (0.3, 5.0),
         'min_support': (0.05, 1.0),
         'min_axis_ratio': (0.02, 1.0),
+        'max_residual': (0.05, 5.0),
         'work_size': (32, 512),
         'box_margin': (0.0, 1.0),
         'max_arcs_per_quadrant': (1, 16),
@@ -93,9 +97,10 @@ class EllipseFitParams:
         """Defaults for whole-image detection of complete ellipses (the benchmark protocol): an
         ellipse must be backed along most of its perimeter, unlike a wheel crossed by a leg."""
         # Whole images carry much more texture than a wheel box: only the strongest 10 % of
-        # gradients become edges (wheel boxes: 30 %), and an ellipse must be backed along most
-        # of its perimeter. Both chosen on ../shared/data/ellipse_bench (see the benchmark).
-        values = {'min_support': 0.85, 'canny_percentile': 90.0}
+        # gradients become edges (wheel boxes: 30 %), an ellipse must be backed along most of its
+        # perimeter, and tightly (ragged texture "ellipses" fit their edges at > 0.5 px RMS,
+        # object outlines at 0.1-0.45). Chosen on ../shared/data/ellipse_bench (the benchmark).
+        values = {'min_support': 0.85, 'canny_percentile': 90.0, 'max_residual': 0.5}
         values.update(overrides)
         return cls(**values)
 
@@ -119,6 +124,7 @@ _PARAM_DOCS = {
     'max_arc_residual': 'largest RMS distance (px) of an arc from its candidate ellipse',
     'min_support': 'smallest fraction of the perimeter backed by edges; below: no good ellipse',
     'min_axis_ratio': 'smallest semi-minor / semi-major accepted (edge-on wheels ~0.1)',
+    'max_residual': 'largest RMS distance (px) of the edge pixels backing an ellipse from it',
     'work_size': 'box mode: crop longer side resized to this many px (small crops upscaled)',
     'box_margin': 'box mode: fraction of the box size added on each side',
     'max_arcs_per_quadrant': 'box mode: the longest arcs per quadrant class that are combined',
@@ -699,7 +705,8 @@ def detect_ellipses(image: np.ndarray, params: EllipseFitParams | None = None,
     geo, support = geo[first], support[first]
     geo, support, residual, visible = _refine_batch(geo, support, e, tol=1.5)
     full_support = support * visible
-    good = (support >= params.min_support) & (geo[:, 3] >= params.min_axis_ratio * geo[:, 2])
+    good = ((support >= params.min_support) & (geo[:, 3] >= params.min_axis_ratio * geo[:, 2])
+            & (residual <= params.max_residual))
     keep = _cluster(geo[good], full_support[good])
     idx = np.nonzero(good)[0][keep]
     return [WheelEllipse(_to_ellipse(geo[k], 1.0, (0.0, 0.0)), float(full_support[k]),
@@ -786,7 +793,8 @@ def fit_wheel_ellipse_detailed(image: np.ndarray, box, params: EllipseFitParams 
     geo, support, residual, visible = _refine_batch(geo, support, e, tol=1.5)
     iou = _bbox_iou(geo, box_work)
     score = support * (BOX_PRIOR_FLOOR + (1.0 - BOX_PRIOR_FLOOR) * iou)
-    good = (support >= params.min_support) & (visible >= 0.5) & (iou >= 0.3)
+    good = ((support >= params.min_support) & (visible >= 0.5) & (iou >= 0.3)
+            & (residual <= params.max_residual))         # working-image px
     if not good.any():
         return BoxFit(None, f'best support {support.max():.2f} < min_support '
                       f'{params.min_support:.2f}', scored.n_arcs, scored.n_candidates)

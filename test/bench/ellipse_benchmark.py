@@ -85,6 +85,7 @@ def bench_real(root: Path) -> dict:
         raise SystemExit(f'{root / "images"}: no images')
     evaluations = {name: DetectionEvaluation() for name in DETECTORS}
     times: dict[str, list[float]] = {name: [] for name in DETECTORS}
+    cpu: dict[str, list[float]] = {name: [] for name in DETECTORS}
     for path in tqdm(images, desc='ellipse_bench', unit='image'):
         image = cv2.imread(str(path), cv2.IMREAD_COLOR)
         if image is None:
@@ -92,19 +93,25 @@ def bench_real(root: Path) -> dict:
         truths = read_gt_file(root / 'gt' / gt_file_name(path.name))
         gray = to_gray(image)
         for name in DETECTORS:
-            start = time.perf_counter()
+            start, start_cpu = time.perf_counter(), time.thread_time()
             found = FULL[name](gray)
             times[name].append(1000.0 * (time.perf_counter() - start))
+            cpu[name].append(1000.0 * (time.thread_time() - start_cpu))
             evaluations[name].add_image([e for e, _ in found], truths)
-    return {name: _summary(evaluations[name], times[name], 'ms_per_image') for name in DETECTORS}
+    return {name: _summary(evaluations[name], times[name], cpu[name], 'ms_per_image')
+            for name in DETECTORS}
 
 
-def _summary(evaluation: DetectionEvaluation, times: list[float], time_key: str) -> dict:
+def _summary(evaluation: DetectionEvaluation, times: list[float], cpu: list[float],
+             time_key: str) -> dict:
+    """Scores plus wall-clock and CPU (this thread) milliseconds; medians are the headline. CPU
+    time is what the detector itself costs when other processes share the cores."""
     main = evaluation.main
     return {'precision': main.precision, 'recall': main.recall, 'f_measure': main.f_measure,
             'n_gt': main.n_gt, 'n_detected': main.n_detected,
             'n_true_positive': main.n_true_positive, time_key: float(np.median(times)),
-            f'{time_key}_mean': float(np.mean(times)), 'curve': evaluation.curve()}
+            f'{time_key}_mean': float(np.mean(times)),
+            f'cpu_{time_key}': float(np.median(cpu)), 'curve': evaluation.curve()}
 
 
 def _synthetic_wheel_crops(source: str, count: int, seed: int, synth_root: Path | None):
@@ -177,34 +184,39 @@ def bench_synthetic(source: str, count: int, seed: int, synth_root: Path | None)
     params = EllipseFitParams()
     evaluations = {name: DetectionEvaluation() for name in DETECTORS}
     times: dict[str, list[float]] = {name: [] for name in DETECTORS}
+    cpu: dict[str, list[float]] = {name: [] for name in DETECTORS}
     crops = _synthetic_wheel_crops(source, count, seed, synth_root)
     for image, box, truth in tqdm(crops, total=count, desc=f'synthetic ({source})', unit='crop'):
         gray = to_gray(image)
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.thread_time()
         fitted = fit_wheel_ellipse(gray, box, params)
         times['ours'].append(1000.0 * (time.perf_counter() - start))
+        cpu['ours'].append(1000.0 * (time.thread_time() - start_cpu))
         evaluations['ours'].add_image([fitted.ellipse] if fitted else [], [truth])
         crop, x0, y0, scale = _crop_like_ours(gray, box, params)
         for name in ('cv_findEllipses', 'cv_EdgeDrawing'):
-            start = time.perf_counter()
+            start, start_cpu = time.perf_counter(), time.thread_time()
             found = FULL[name](crop)
             times[name].append(1000.0 * (time.perf_counter() - start))
+            cpu[name].append(1000.0 * (time.thread_time() - start_cpu))
             best = []
             if found:
                 e = found[0][0]
                 best = [Ellipse(e.center_x / scale + x0, e.center_y / scale + y0,
                                 e.semi_major / scale, e.semi_minor / scale, e.angle)]
             evaluations[name].add_image(best, [truth])
-    return {name: _summary(evaluations[name], times[name], 'ms_per_crop') for name in DETECTORS}
+    return {name: _summary(evaluations[name], times[name], cpu[name], 'ms_per_crop')
+            for name in DETECTORS}
 
 
 def _print_table(title: str, results: dict, time_key: str) -> None:
     print(f'\n{title}')
     print(f'{"detector":18s} {"P":>6s} {"R":>6s} {"F@0.8":>6s} {"n_gt":>5s} {"n_det":>6s} '
-          f'{time_key + " (median)":>22s}')
+          f'{time_key + " median wall":>26s} {"cpu":>7s}')
     for name, r in results.items():
         print(f'{name:18s} {r["precision"]:6.3f} {r["recall"]:6.3f} {r["f_measure"]:6.3f} '
-              f'{r["n_gt"]:5d} {r["n_detected"]:6d} {r[time_key]:22.2f}')
+              f'{r["n_gt"]:5d} {r["n_detected"]:6d} {r[time_key]:26.2f} '
+              f'{r["cpu_" + time_key]:7.2f}')
 
 
 def main(argv: list[str] | None = None) -> int:
