@@ -91,8 +91,8 @@ def test_collision_truth_is_recorded_with_frame_and_time(tmp_path: Path) -> None
     # Before the contact every recorded frame keeps the cyclist out of the footprint.
     for ft in truth.frames[:col.frame]:
         st = next(c for c in ft.cyclists if c.trackid == col.trackid)
-        seg = np.array([[st.x + s * half * np.cos(st.heading), st.y + s * half * np.sin(st.heading)]
-                        for s in np.linspace(-1, 1, 21)])
+        seg = np.array([[st.x + s * half * np.cos(st.heading),
+                         st.y + s * half * np.sin(st.heading)] for s in np.linspace(-1, 1, 21)])
         assert not ego.contains(seg).any()
 
 

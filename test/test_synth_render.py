@@ -82,7 +82,8 @@ def test_wheels_in_full_frames_lie_on_their_ellipses() -> None:
             pts = _edge_points(frame.image)
             for wt in frame.truth.wheels:
                 e = wt.ellipse
-                if wt.visible_fraction < 0.95 or e.semi_minor < 12:  # small or edge-on: edges merge
+                # Small or edge-on rings: the edges of their two contours merge.
+                if wt.visible_fraction < 0.95 or e.semi_minor < 12:
                     continue
                 curve = ellipse_points(e, 180)
                 near = pts[(np.abs(pts[:, 0] - e.center_x) < e.semi_major + 3)
@@ -117,9 +118,9 @@ def test_visible_fraction_counts_occluders_and_borders() -> None:
     assert renderer._visible_fraction(order, tyre_pos, rear, 0) == pytest.approx(1.0)
     # A wall of another object in front of the left half of the rear wheel.
     c = rear.center
-    wall = Primitive('poly', [np.array([[c[0] - 1.0, c[1] + 2.0, -1.0], [c[0] - 1.0, c[1] + 2.0, 3.0],
-                                        [c[0] - 1.0, c[1], 3.0], [c[0] - 1.0, c[1], -1.0]])],
-                     (0, 0, 0))
+    x = c[0] - 1.0
+    wall = Primitive('poly', [np.array([[x, c[1] + 2.0, -1.0], [x, c[1] + 2.0, 3.0],
+                                        [x, c[1], 3.0], [x, c[1], -1.0]])], (0, 0, 0))
     occluder = project_primitive(CAM, wall, owner=1)
     vis = renderer._visible_fraction(order + [occluder], tyre_pos, rear, 0)
     assert 0.4 < vis < 0.6

@@ -70,7 +70,8 @@ def test_multi_mixes_cyclists_each_with_its_own_outcome() -> None:
                 assert EGO.distance(pts).min() >= CLEAR_MARGIN - 1e-6
             else:
                 assert not _inside(pts[t < cyc.collision_time - 1e-3]).any()
-                assert _inside(pts[(t > cyc.collision_time + 1e-3) & (t < cyc.collision_time + 0.1)]).all()
+                soon_after = (t > cyc.collision_time + 1e-3) & (t < cyc.collision_time + 0.1)
+                assert _inside(pts[soon_after]).all()
 
 
 def test_kerb_stop_cyclist_stops_and_turn_across_turns() -> None:

@@ -62,7 +62,8 @@ def run(args: argparse.Namespace) -> int:
     if args.sequences < 1:
         raise ValueError(f'--sequences must be >= 1, got {args.sequences}')
     if args.width < 64 or args.height < 32:
-        raise ValueError(f'--width/--height must be at least 64x32, got {args.width}x{args.height}')
+        raise ValueError(f'--width/--height must be at least 64x32, '
+                         f'got {args.width}x{args.height}')
     if args.ego_speed is not None and not 0 < args.ego_speed <= 40:
         raise ValueError(f'--ego-speed must be in (0, 40] m/s, got {args.ego_speed}')
     if not 0 <= args.via_min_visible <= 1:

@@ -68,7 +68,7 @@ def tdcb_dir(root: Path, type_: str, split: str) -> Path:
 
 def tdcb_path(root: Path, type_: str, split: str, sequence: str, frame: int,
               ext: str | None = None) -> Path:
-    """{root}/{type}/{split}/tsinghuaDaimlerDataset/tsinghuaDaimlerDataset_{seq}_{frame}_{type}{ext}"""
+    """The path of one TDCB file (layout in the module docstring)."""
     return tdcb_dir(root, type_, split) / tdcb_filename(type_, sequence, frame, ext)
 
 

@@ -4,9 +4,9 @@
       [--backgrounds ../shared/data/backgrounds] [--rate]
 
 Rows: scenarios; columns: frames at 30 % and 60 % of a 60-frame, 10 fps sequence, then 80 % or,
-in rows with a collision, the last frame before the first contact. Overlay: front wheel ellipses green, rear
-magenta (thin when less than half visible), cyclist boxes orange. --rate also times rendering
-(without disk writes) at 2048x1024 and 1024x512 and prints frames/s.
+in rows with a collision, the last frame before the first contact. Overlay: front wheel ellipses
+green, rear magenta (thin when less than half visible), cyclist boxes orange. --rate also times
+rendering (without disk writes) at 2048x1024 and 1024x512 and prints frames/s.
 """
 from __future__ import annotations
 

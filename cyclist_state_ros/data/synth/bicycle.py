@@ -164,7 +164,8 @@ def bicycle_primitives(spec: BicycleSpec, pose: BicyclePose, index: int, light: 
     if spec.has_basket:
         bc = head_top + np.array([0.18, 0.0, -0.05])
         box = [bc + np.array([dx, dy, dz]) for dx, dy, dz in
-               ((-0.1, -0.17, -0.12), (0.1, -0.17, -0.12), (0.1, 0.17, -0.12), (-0.1, 0.17, -0.12))]
+               ((-0.1, -0.17, -0.12), (0.1, -0.17, -0.12), (0.1, 0.17, -0.12),
+                (-0.1, 0.17, -0.12))]
         top = [p + np.array([0, 0, 0.24]) for p in box]
         prims.append(Primitive('poly', [world(np.array(box[:2] + top[1::-1]))],
                                _shade((60, 110, 150), light), FRAME))

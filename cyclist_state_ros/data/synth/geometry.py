@@ -70,7 +70,8 @@ def world_to_base(points_xy: np.ndarray, ego_x: np.ndarray, ego_y: np.ndarray,
 class SpeedProfile:
     """Distance along the path as a function of time: constant speed, optional brake to a stop.
 
-    u(t) = u0 + v t until u reaches brake_at, then constant deceleration to stop exactly at stop_at.
+    u(t) = u0 + v t until u reaches stop_at - brake_distance, then constant deceleration to
+    stop exactly at stop_at.
     """
 
     u0: float
@@ -140,7 +141,8 @@ class CyclistPath:
         return np.where(inside, np.interp(u, self.u, self.curvature), 0.0)
 
 
-def polyline_from_road(points_sd: np.ndarray, curvature: float, spacing: float = 0.02) -> np.ndarray:
+def polyline_from_road(points_sd: np.ndarray, curvature: float,
+                       spacing: float = 0.02) -> np.ndarray:
     """Resample a road-coordinate polyline densely and map it to world x, y."""
     pts = np.asarray(points_sd, dtype=float)
     seg = np.hypot(*np.diff(pts, axis=0).T)

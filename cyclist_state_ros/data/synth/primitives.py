@@ -18,7 +18,8 @@ _SCALE = float(1 << SHIFT)
 NEAR = 0.3  # m: near clipping plane in front of the camera
 
 # Parts, for occlusion rules: what may hide a wheel's contour in the ground truth.
-TYRE, RIM, SPOKE, HUB, FRAME, RIDER, OBJECT = 'tyre', 'rim', 'spoke', 'hub', 'frame', 'rider', 'object'
+TYRE, RIM, SPOKE, HUB = 'tyre', 'rim', 'spoke', 'hub'
+FRAME, RIDER, OBJECT = 'frame', 'rider', 'object'
 
 
 @dataclass
@@ -143,7 +144,8 @@ def project_primitive(camera: CameraModel, prim: Primitive, owner: int = -1) -> 
             return None
         uv = _to_pixels(camera, pc)[0]
         r_px = camera.fx * prim.radius / pc[0, 2]
-        return Projected('sphere', [uv.reshape(1, 2)], prim.color, prim.part, r_px, float(pc[0, 2]),
+        return Projected('sphere', [uv.reshape(1, 2)], prim.color, prim.part, r_px,
+                         float(pc[0, 2]),
                          (uv[0] - r_px, uv[1] - r_px, uv[0] + r_px, uv[1] + r_px),
                          prim.wheel_key, owner, prim.group, prim.order)
     contours, depths = [], []
@@ -250,7 +252,10 @@ class DrawList:
         self.items.extend(projected)
 
 
-def bbox_intersects(a: tuple[float, float, float, float], b: tuple[float, float, float, float]) -> bool:
+Box = tuple[float, float, float, float]
+
+
+def bbox_intersects(a: Box, b: Box) -> bool:
     return a[0] <= b[2] and b[0] <= a[2] and a[1] <= b[3] and b[1] <= a[3]
 
 

@@ -35,7 +35,7 @@ from cyclist_state_ros.data.synth.primitives import (NEAR, RIM, TYRE, Primitive,
                                                      rasterize)
 from cyclist_state_ros.data.synth.scenarios import SceneSpec
 from cyclist_state_ros.data.synth.scene import (Lighting, build_road_texture, build_sky_panorama,
-                                                build_static_scene, sample_lighting, smooth_noise)
+                                                build_static_scene, sample_lighting)
 
 IMAGE_SUFFIXES = ('.jpg', '.jpeg', '.png', '.bmp')
 
@@ -228,7 +228,8 @@ class SequenceRenderer:
             pose = BicyclePose(rear_x=float(rear_b[0]), rear_y=float(rear_b[1]),
                                heading=st['heading'] - eyaw, steer=st['steer'],
                                wheel_angle=-wheel_angle,
-                               crank_angle=cyc.bike.crank_phase - wheel_angle * cyc.bike.gear_ratio)
+                               crank_angle=(cyc.bike.crank_phase
+                                            - wheel_angle * cyc.bike.gear_ratio))
             spoke_px = 2.0 * cam.fx * 0.0012 / depth
             spoke_alpha = float(np.clip(spoke_px * 2.5, 0.25, 1.0)) if cam.fx * R / depth > 8 \
                 else 0.0

@@ -122,8 +122,8 @@ def sample_bicycle(rng: np.random.Generator) -> BicycleSpec:
     skin = [(60, 90, 140), (90, 130, 190), (120, 160, 220), (40, 60, 90), (150, 180, 230)]
     return BicycleSpec(
         wheel_diameter=diameter, wheelbase=wheelbase, tyre_height=tyre_height,
-        rim_depth=float(rng.uniform(0.012, 0.04)), spokes=int(rng.choice([0, 16, 24, 28, 32, 36],
-                                                                         p=[.05, .1, .15, .2, .3, .2])),
+        rim_depth=float(rng.uniform(0.012, 0.04)),
+        spokes=int(rng.choice([0, 16, 24, 28, 32, 36], p=[.05, .1, .15, .2, .3, .2])),
         frame_size=float(rng.uniform(0.42, 0.58)) * diameter / 0.7,
         frame_color=_color(rng), tyre_color=_color(rng, 10, 45),
         rim_color=tuple(int(v) for v in np.full(3, rng.integers(20, 200))),
@@ -154,7 +154,8 @@ def sample_ego(rng: np.random.Generator, scenario: str, speed: float | None,
                yaw_rate: float | str | None) -> EgoMotion:
     if speed is None:
         lo, hi = {'crossing_collision': (6.0, 13.0), 'turn_across': (7.0, 13.0),
-                  'same_direction': (4.0, 11.0), 'kerb_stop': (5.0, 12.0)}.get(scenario, (5.0, 13.0))
+                  'same_direction': (4.0, 11.0),
+                  'kerb_stop': (5.0, 12.0)}.get(scenario, (5.0, 13.0))
         speed = float(rng.uniform(lo, hi))
     if yaw_rate == 'random':
         # Road radius >= 60 m: gentle bends a cyclist scenario still makes sense on.

@@ -278,7 +278,8 @@ def _far_from_paths(s: float, d: float, radius: float, path_sd: np.ndarray) -> b
 
 
 def build_static_scene(rng: np.random.Generator, scene: SceneSpec, lighting: Lighting,
-                       s_range: tuple[float, float], density: float = 1.0) -> StaticScene:
+                       s_range: tuple[float, float], density: float = 1.0,
+                       occluder_rate: float = 0.5) -> StaticScene:
     road = scene.road
     # Where cyclists ride (road coords), objects must not stand there.
     t = np.linspace(0, scene.duration + 2.0, 200)
@@ -296,10 +297,12 @@ def build_static_scene(rng: np.random.Generator, scene: SceneSpec, lighting: Lig
     def light(col) -> tuple[int, int, int]:
         return tuple(int(v) for v in np.clip(np.asarray(col) * (lighting.ambient + 0.3), 0, 255))
 
+
     # Buildings along both sides behind the sidewalks.
     for side in (-1, 1):
         s = s0 + rng.uniform(0, 10)
-        edge = kerb_r - road.sidewalk_width - 0.3 if side < 0 else kerb_l + road.sidewalk_width + 0.3
+        edge = (kerb_r - road.sidewalk_width - 0.3) if side < 0 \
+            else (kerb_l + road.sidewalk_width + 0.3)
         while s < s1:
             length = rng.uniform(6, 30)
             if rng.random() < 0.75 * density:
@@ -340,51 +343,7 @@ def build_static_scene(rng: np.random.Generator, scene: SceneSpec, lighting: Lig
         s_c = rng.uniform(s0 + 3, s1)
         if not _far_from_paths(s_c, d_c, 1.2, path_sd):
             continue
-        x, y = road_to_world(np.array([s_c]), np.array([d_c]), road.curvature)
-        base = np.array([x[0], y[0], 0.0])
-        yaw = float(road_heading(np.array([s_c]), road.curvature)[0])
-        prims: list[Primitive] = []
-        if kind == 'tree':
-            h = rng.uniform(2.5, 4.5)
-            prims.append(Primitive('tube', [np.stack([base, base + [0, 0, h]])],
-                                   light((40, 60, 90)), OBJECT, radius=rng.uniform(0.08, 0.2)))
-            green = np.array([40, 110, 60]) + rng.uniform(-30, 30, 3)
-            for _k in range(int(rng.integers(2, 5))):
-                off = rng.normal(0, 0.5, 3) * [1, 1, 0.5]
-                prims.append(Primitive('sphere', [(base + [0, 0, h + 0.5] + off).reshape(1, 3)],
-                                       light(green * rng.uniform(0.8, 1.2)), OBJECT,
-                                       radius=rng.uniform(0.9, 1.8)))
-        elif kind in ('sign', 'pole'):
-            h = rng.uniform(2.0, 3.2)
-            prims.append(Primitive('tube', [np.stack([base, base + [0, 0, h]])],
-                                   light((150, 150, 150)), OBJECT, radius=0.035))
-            if kind == 'sign':
-                # Round sign facing the traffic: circle in the plane normal to the road direction.
-                center = base + [0, 0, h - 0.1]
-                facing = np.array([math.cos(yaw), math.sin(yaw), 0.0]) * (-1 if side < 0 else 1)
-                e1 = np.array([-facing[1], facing[0], 0.0])
-                e2 = np.array([0.0, 0.0, 1.0])
-                r = rng.uniform(0.3, 0.42)
-                center = center + facing * 0.05
-                style = rng.random()
-                ring_col = light((30, 30, 200)) if style < 0.7 else light((160, 90, 20))
-                inner_col = light((235, 235, 235)) if style < 0.5 else light((170, 80, 20))
-                prims.append(Primitive('poly', [circle_points(center, e1, e2, r, 48)], ring_col,
-                                       OBJECT))
-                prims.append(Primitive('poly', [circle_points(center + facing * 0.005, e1, e2,
-                                                              r * 0.78, 48)], inner_col, OBJECT))
-                if rng.random() < 0.5:
-                    prims.append(Primitive('tube', [np.stack([center + facing * 0.01 - e1 * r * 0.5,
-                                                              center + facing * 0.01 + e1 * r * 0.5])],
-                                           light((20, 20, 20)), OBJECT, radius=0.05))
-            else:
-                prims.append(Primitive('sphere', [(base + [0, 0, h]).reshape(1, 3)],
-                                       light((200, 220, 230)), OBJECT, radius=0.15))
-        else:  # bollard
-            prims.append(Primitive('tube', [np.stack([base, base + [0, 0, 0.9]])],
-                                   light(tuple(int(v) for v in rng.integers(40, 220, 3))), OBJECT,
-                                   radius=rng.uniform(0.06, 0.12)))
-        out.objects.append(StaticObject(prims, base[:2], str(kind)))
+        out.objects.append(_street_item(rng, str(kind), s_c, d_c, side, road, light))
     # Parked cars along the right kerb (their wheels are round non-bicycle distractors).
     n_cars = int(rng.integers(0, 6) * density)
     for _ in range(n_cars):
@@ -394,7 +353,81 @@ def build_static_scene(rng: np.random.Generator, scene: SceneSpec, lighting: Lig
         if not _far_from_paths(s_c, d_c, 3.0, path_sd) or abs(d_c) < 2.2:
             continue
         out.objects.append(_parked_car(rng, road, lighting, s_c, d_c, side))
+    # Deliberate occluders: street furniture on the line of sight to a cyclist at some moment,
+    # off the car's lane and clear of every cyclist's path.
+    cam_x = 1.7
+    for cyc in scene.cyclists:
+        if rng.random() > occluder_rate:
+            continue
+        for _try in range(10):
+            tt = rng.uniform(0.0, max(scene.duration, 1e-3))
+            mid = cyc.motion.state(np.array([tt]))
+            ex, ey, eyaw = scene.ego_motion.pose(np.array([tt]))
+            cx = ex[0] + cam_x * math.cos(eyaw[0])
+            cy = ey[0] + cam_x * math.sin(eyaw[0])
+            f = rng.uniform(0.35, 0.8)
+            px = cx + f * (float(mid['x'][0]) - cx)
+            py = cy + f * (float(mid['y'][0]) - cy)
+            s_o, d_o = world_to_road(np.array([px]), np.array([py]), road.curvature)
+            s_o, d_o = float(s_o[0]), float(d_o[0])
+            if abs(d_o) < road.lane_width / 2 + 0.6 or not _far_from_paths(s_o, d_o, 1.2,
+                                                                               path_sd):
+                continue
+            kind = str(rng.choice(['bollard', 'pole', 'sign', 'tree']))
+            out.objects.append(_street_item(rng, kind, s_o, d_o, -1 if d_o < 0 else 1, road,
+                                            light))
+            break
     return out
+
+
+def _street_item(rng: np.random.Generator, kind: str, s_c: float, d_c: float, side: int,
+                 road: RoadLayout, light) -> StaticObject:
+    """A tree, pole, round traffic sign or bollard standing at road coordinates (s_c, d_c)."""
+    x, y = road_to_world(np.array([s_c]), np.array([d_c]), road.curvature)
+    base = np.array([x[0], y[0], 0.0])
+    yaw = float(road_heading(np.array([s_c]), road.curvature)[0])
+    prims: list[Primitive] = []
+    if kind == 'tree':
+        h = rng.uniform(2.5, 4.5)
+        prims.append(Primitive('tube', [np.stack([base, base + [0, 0, h]])],
+                               light((40, 60, 90)), OBJECT, radius=rng.uniform(0.08, 0.2)))
+        green = np.array([40, 110, 60]) + rng.uniform(-30, 30, 3)
+        for _k in range(int(rng.integers(2, 5))):
+            off = rng.normal(0, 0.5, 3) * [1, 1, 0.5]
+            prims.append(Primitive('sphere', [(base + [0, 0, h + 0.5] + off).reshape(1, 3)],
+                                   light(green * rng.uniform(0.8, 1.2)), OBJECT,
+                                   radius=rng.uniform(0.9, 1.8)))
+    elif kind in ('sign', 'pole'):
+        h = rng.uniform(2.0, 3.2)
+        prims.append(Primitive('tube', [np.stack([base, base + [0, 0, h]])],
+                               light((150, 150, 150)), OBJECT, radius=0.035))
+        if kind == 'sign':
+            # Round sign facing the traffic: circle in the plane normal to the road direction.
+            center = base + [0, 0, h - 0.1]
+            facing = np.array([math.cos(yaw), math.sin(yaw), 0.0]) * (-1 if side < 0 else 1)
+            e1 = np.array([-facing[1], facing[0], 0.0])
+            e2 = np.array([0.0, 0.0, 1.0])
+            r = rng.uniform(0.3, 0.42)
+            center = center + facing * 0.05
+            style = rng.random()
+            ring_col = light((30, 30, 200)) if style < 0.7 else light((160, 90, 20))
+            inner_col = light((235, 235, 235)) if style < 0.5 else light((170, 80, 20))
+            prims.append(Primitive('poly', [circle_points(center, e1, e2, r, 48)], ring_col,
+                                   OBJECT))
+            prims.append(Primitive('poly', [circle_points(center + facing * 0.005, e1, e2,
+                                                          r * 0.78, 48)], inner_col, OBJECT))
+            if rng.random() < 0.5:
+                prims.append(Primitive('tube', [np.stack([center + facing * 0.01 - e1 * r * 0.5,
+                                                          center + facing * 0.01 + e1 * r * 0.5])],
+                                       light((20, 20, 20)), OBJECT, radius=0.05))
+        else:
+            prims.append(Primitive('sphere', [(base + [0, 0, h]).reshape(1, 3)],
+                                   light((200, 220, 230)), OBJECT, radius=0.15))
+    else:  # bollard
+        prims.append(Primitive('tube', [np.stack([base, base + [0, 0, 0.9]])],
+                               light(tuple(int(v) for v in rng.integers(40, 220, 3))), OBJECT,
+                               radius=rng.uniform(0.06, 0.12)))
+    return StaticObject(prims, base[:2], str(kind))
 
 
 def _parked_car(rng: np.random.Generator, road: RoadLayout, lighting: Lighting, s_c: float,
