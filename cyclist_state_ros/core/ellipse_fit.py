@@ -180,6 +180,7 @@ class _Edges:
     magnitude: np.ndarray      # float32 gradient magnitude
     orient_bin: np.ndarray     # int8 gradient direction bin (over 2 pi) at every pixel
     support_maps: np.ndarray   # (N_BINS, H, W) bool: an edge of bin k-1..k+1 within 1 px
+    smooth: np.ndarray         # the blurred gray image the derivatives come from
 
 
 def _edges(gray: np.ndarray, params: EllipseFitParams) -> _Edges:
@@ -200,7 +201,7 @@ def _edges(gray: np.ndarray, params: EllipseFitParams) -> _Edges:
     for k in range(_N_BINS):
         near = per_bin[k - 1] | per_bin[k] | per_bin[(k + 1) % _N_BINS]
         maps[k] = cv2.dilate(near, kernel) > 0
-    return _Edges(edges, dx, dy, magnitude, orient_bin, maps)
+    return _Edges(edges, dx, dy, magnitude, orient_bin, maps, gray)
 
 
 @dataclass
@@ -240,14 +241,17 @@ def _arcs(e: _Edges, params: EllipseFitParams) -> _Arcs:
     sign = np.sign(e.dx.astype(np.int32) * e.dy.astype(np.int32))
     labels_all = np.zeros((h, w), np.int32)
     n_total = 0
+    stats_all = []
     for s in (1, -1):
         mask = ((e.edges > 0) & (sign == s)).astype(np.uint8)
         # Junctions split arcs from spokes, frames and texture that touch them.
         mask[_junctions(mask)] = 0
-        n, labels = cv2.connectedComponents(mask, connectivity=8, ltype=cv2.CV_32S)
+        n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8,
+                                                                ltype=cv2.CV_32S)
         if n > 1:
             labels_all[labels > 0] = labels[labels > 0] + n_total
             n_total += n - 1
+            stats_all.append(stats[1:])
     ys, xs = np.nonzero(labels_all)
     lab = labels_all[ys, xs] - 1
     origin = (w / 2.0, h / 2.0)
@@ -256,16 +260,12 @@ def _arcs(e: _Edges, params: EllipseFitParams) -> _Arcs:
                   np.zeros((1, 6, 6)), np.zeros((1, 6, 6)), [], origin, scale)
     if n_total == 0:
         return empty
-    length = np.bincount(lab, minlength=n_total)
+    stats = np.vstack(stats_all).astype(float)
+    length = stats[:, cv2.CC_STAT_AREA].astype(int)
     keep = length >= params.min_arc_length
-    x_min = np.full(n_total, np.inf)
-    y_min = np.full(n_total, np.inf)
-    x_max = np.full(n_total, -np.inf)
-    y_max = np.full(n_total, -np.inf)
-    np.minimum.at(x_min, lab, xs)
-    np.minimum.at(y_min, lab, ys)
-    np.maximum.at(x_max, lab, xs)
-    np.maximum.at(y_max, lab, ys)
+    x_min, y_min = stats[:, cv2.CC_STAT_LEFT], stats[:, cv2.CC_STAT_TOP]
+    x_max = x_min + stats[:, cv2.CC_STAT_WIDTH] - 1
+    y_max = y_min + stats[:, cv2.CC_STAT_HEIGHT] - 1
     safe = np.maximum(length, 1)
     mx = np.bincount(lab, xs, minlength=n_total) / safe
     my = np.bincount(lab, ys, minlength=n_total) / safe
@@ -414,10 +414,9 @@ def _fit_scatter(s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     ridge = 1e-10 * (np.trace(s3, axis1=1, axis2=2)[:, None, None] + 1e-12) * np.eye(3)
     t = -np.linalg.solve(s3 + ridge, np.transpose(s2, (0, 2, 1)))
     m = _C1_INV @ (s1 + s2 @ t)
-    evals, evecs = np.linalg.eig(m)
-    evecs = evecs.real
+    evecs, real = _eigenvectors_3x3(m)
     cond = 4.0 * evecs[:, 0, :] * evecs[:, 2, :] - evecs[:, 1, :] ** 2
-    cond = np.where(np.abs(evals.imag) < 1e-9, cond, -np.inf)
+    cond = np.where(real, cond, -np.inf)
     best = np.argmax(cond, axis=1)
     ok = cond[np.arange(len(s)), best] > 0.0
     a1 = evecs[np.arange(len(s)), :, best]
@@ -425,6 +424,41 @@ def _fit_scatter(s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     conic = np.concatenate([a1, a2], axis=1)
     ok &= np.all(np.isfinite(conic), axis=1)
     return conic, ok
+
+
+def _eigenvectors_3x3(m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Eigenvectors (columns) of a stack of real 3x3 matrices and whether each eigenvalue is real.
+
+    Closed form (characteristic cubic by Cardano in complex arithmetic, eigenvectors as the
+    largest cross product of two rows of M - lambda I): several times faster than a batched
+    LAPACK eig for the thousands of tiny problems the candidate fits pose."""
+    tr = np.trace(m, axis1=1, axis2=2)
+    c2 = (m[:, 0, 0] * m[:, 1, 1] - m[:, 0, 1] * m[:, 1, 0]
+          + m[:, 0, 0] * m[:, 2, 2] - m[:, 0, 2] * m[:, 2, 0]
+          + m[:, 1, 1] * m[:, 2, 2] - m[:, 1, 2] * m[:, 2, 1])
+    det = np.linalg.det(m)
+    a, b, c = -tr, c2, -det                          # lambda^3 + a lambda^2 + b lambda + c
+    p = (b - a * a / 3.0).astype(complex)
+    q = (2.0 * a ** 3 / 27.0 - a * b / 3.0 + c).astype(complex)
+    disc = np.sqrt(q * q / 4.0 + p ** 3 / 27.0)
+    u = (-q / 2.0 + disc) ** (1.0 / 3.0)
+    u_alt = (-q / 2.0 - disc) ** (1.0 / 3.0)
+    u = np.where(np.abs(u) >= np.abs(u_alt), u, u_alt)
+    omega = np.exp(2j * np.pi / 3.0 * np.arange(3))
+    uk = u[:, None] * omega[None]
+    with np.errstate(invalid='ignore', divide='ignore'):
+        roots = np.where(np.abs(uk) > 1e-300, uk - p[:, None] / (3.0 * uk), 0.0) - a[:, None] / 3.0
+    scale = np.maximum(np.abs(roots), 1e-12) + np.abs(tr)[:, None]
+    real = np.abs(roots.imag) <= 1e-7 * scale
+    lam = roots.real
+    shifted = m[:, None, :, :] - lam[:, :, None, None] * np.eye(3)[None, None]
+    r0, r1, r2 = shifted[:, :, 0, :], shifted[:, :, 1, :], shifted[:, :, 2, :]
+    crosses = np.stack([np.cross(r0, r1), np.cross(r0, r2), np.cross(r1, r2)], axis=2)
+    norms = np.linalg.norm(crosses, axis=3)
+    pick = np.argmax(norms, axis=2)
+    vec = np.take_along_axis(crosses, pick[:, :, None, None], axis=2)[:, :, 0, :]
+    vec = vec / np.maximum(np.linalg.norm(vec, axis=2, keepdims=True), 1e-300)
+    return np.transpose(vec, (0, 2, 1)), real
 
 
 def _fit(arcs: _Arcs, combos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -642,6 +676,93 @@ def _candidates(e: _Edges, params: EllipseFitParams, box_mode: bool,
     return _Scored(geo, support, visible, n_arcs, n_candidates)
 
 
+def _outer_tyre_search(row: np.ndarray, e: _Edges, n_rays: int = 72
+                       ) -> tuple[np.ndarray, float, float] | None:
+    """The tyre's outer contour when the chosen ellipse is the rim (tyre vs rim, step 8).
+
+    A rim ellipse is brighter inside than just outside it (the dark tyre band). Then, along each
+    of its outward normals, the outer edge is the strongest rise of intensity 1.5 px to 0.4 a px
+    out (dark rubber -> background), found on the smoothed image, where Canny often misses it
+    (dark tyre on dark road). The ray hits are fitted (direct least squares, one trimming pass);
+    the fit counts if it is concentric with the rim, 3-45 % larger, with >= 55 % of the rays
+    within 1.5 px of it. Returns (geometry, support = that ray fraction x visible, RMS residual).
+    """
+    cx, cy, a, b, ang = (float(v) for v in row)
+    h, w = e.smooth.shape
+    t = np.linspace(0.0, 2 * np.pi, n_rays, endpoint=False)
+    ca, sa = math.cos(ang), math.sin(ang)
+    px = cx + a * np.cos(t) * ca - b * np.sin(t) * sa
+    py = cy + a * np.cos(t) * sa + b * np.sin(t) * ca
+    nx = b * np.cos(t) * ca - a * np.sin(t) * sa
+    ny = b * np.cos(t) * sa + a * np.sin(t) * ca
+    norm = np.hypot(nx, ny)
+    nx, ny = nx / norm, ny / norm
+    step = 0.5
+    offsets = np.arange(-1.5, 0.4 * a + step, step)
+    sx = (px[:, None] + offsets[None] * nx[:, None]).astype(np.float32)
+    sy = (py[:, None] + offsets[None] * ny[:, None]).astype(np.float32)
+    inside = (sx >= 0) & (sx <= w - 1) & (sy >= 0) & (sy <= h - 1)
+    profile = cv2.remap(e.smooth.astype(np.float32), sx, sy, cv2.INTER_LINEAR,
+                        borderMode=cv2.BORDER_REPLICATE)
+    slope = np.diff(profile, axis=1) / step           # intensity change per px outward
+    mid = offsets[:-1] + step / 2
+    visible_rays = inside.all(axis=1)
+    if visible_rays.mean() < 0.5:
+        return None
+    at_rim = slope[:, np.abs(mid) <= 1.0].mean(axis=1)
+    # Only a rim (bright inside, dark tyre outside) starts the search.
+    if np.median(at_rim[visible_rays]) >= -2.0:
+        return None
+    search = mid >= 1.5
+    rise = np.where(search[None], slope, -np.inf)
+    k = np.argmax(rise, axis=1)
+    peak = rise[np.arange(n_rays), k]
+    strong = visible_rays & (peak >= np.maximum(4.0, 0.25 * np.abs(at_rim)))
+    if strong.mean() < 0.55:
+        return None
+    dist = mid[k]
+    qx, qy = px + dist * nx, py + dist * ny
+    pts = np.stack([qx[strong], qy[strong]], axis=1)
+    geo = None
+    for _ in range(2):
+        if len(pts) < 8:
+            return None
+        origin = (float(pts[:, 0].mean()), float(pts[:, 1].mean()))
+        spread = float(max(np.ptp(pts[:, 0]), np.ptp(pts[:, 1]), 1.0)) / 2.0
+        d = _design((pts[:, 0] - origin[0]) / spread, (pts[:, 1] - origin[1]) / spread)
+        conic, ok = _fit_scatter((d.T @ d)[None])
+        if not ok[0]:
+            return None
+        fitted, ok = _geometric(conic, origin, spread)
+        if not ok[0]:
+            return None
+        geo = fitted[0]
+        residual = _point_distances(geo, pts)
+        pts = pts[residual <= max(1.5, 2.0 * float(np.median(residual)))]
+    all_pts = np.stack([qx, qy], axis=1)
+    hits = strong & (_point_distances(geo, all_pts) <= 1.5)
+    ocx, ocy, oa, ob, oang = geo
+    d_angle = abs((oang - ang + math.pi / 2) % math.pi - math.pi / 2)
+    if (math.hypot(ocx - cx, ocy - cy) > 0.1 * b + 1.0 or not 1.03 * a <= oa <= 1.45 * a
+            or abs(ob / oa - b / a) > 0.1 or (d_angle > 0.15 and b / a < 0.9)
+            or hits.mean() < 0.55):
+        return None
+    rms = float(np.sqrt(np.mean(_point_distances(geo, all_pts[hits]) ** 2)))
+    return geo, float(hits.mean()), rms
+
+
+def _point_distances(geo_row: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """Sampson distances (px) of points to an ellipse."""
+    cx, cy, a, b, ang = geo_row
+    ca, sa = math.cos(ang), math.sin(ang)
+    dxp, dyp = pts[:, 0] - cx, pts[:, 1] - cy
+    uu = (ca * dxp + sa * dyp) / a
+    vv = (-sa * dxp + ca * dyp) / b
+    gx = 2 * (uu * ca / a - vv * sa / b)
+    gy = 2 * (uu * sa / a + vv * ca / b)
+    return np.abs(uu * uu + vv * vv - 1.0) / (np.hypot(gx, gy) + 1e-12)
+
+
 def _to_ellipse(row: np.ndarray, scale: float, offset: tuple[float, float]) -> Ellipse:
     cx, cy, a, b, ang = (float(v) for v in row)
     return Ellipse(cx / scale + offset[0], cy / scale + offset[1], a / scale, b / scale, ang)
@@ -812,10 +933,15 @@ def fit_wheel_ellipse_detailed(image: np.ndarray, box, params: EllipseFitParams 
     concentric[best] = True
     area = geo[:, 2] * geo[:, 3]
     chosen = int(np.argmax(np.where(concentric, area, -1.0))) if concentric.any() else best
-    ellipse = _to_ellipse(geo[chosen], scale, (cx0, cy0))
+    final, final_support, final_residual = geo[chosen], support[chosen] * visible[chosen], \
+        residual[chosen]
+    outer = _outer_tyre_search(final, e)
+    if outer is not None:
+        final, final_support, final_residual = outer
+    ellipse = _to_ellipse(final, scale, (cx0, cy0))
     wheel = box.wheel if isinstance(box, WheelDetection) else 0
-    result = WheelEllipse(ellipse, float(support[chosen] * visible[chosen]),
-                          float(residual[chosen] / scale), wheel=wheel)
+    result = WheelEllipse(ellipse, float(final_support), float(final_residual / scale),
+                          wheel=wheel)
     return BoxFit(result, '', scored.n_arcs, scored.n_candidates)
 
 
