@@ -60,6 +60,7 @@
       margin_m: 0.3                  # growth of the ego footprint (m) [0, 3]
       n_samples: 200                 # motion hypotheses per cyclist [10, 10000]
       maneuver_accel_sigma: 0.3      # per-hypothesis acceleration std (m/s^2) [0, 5]
+      maneuver_accel_mean: 0.0       # mean acceleration of the hypotheses (negative: a lean toward braking) (m/s^2) [-3, 1]
       maneuver_turn_sigma: 0.05      # per-hypothesis extra turn rate std (rad/s) [0, 1]
       ttc_critical_s: 1.2            # CRITICAL when TTC <= this ... [0, 10]
       p_critical: 0.5                # ... and probability >= this [0, 1]
@@ -73,6 +74,8 @@
       ttc_hysteresis_s: 0.3          # TTC slack that keeps a shown level (s) [0, 3]
       turn_decay_s: 1.0              # time constant of a predicted turn's fading (s) [0.1, 100]
       use_observed_acceleration: true  # carry the track's recent speed change over the horizon
+      accel_window: 5                # recent track speeds the acceleration is fitted to [4, 8]
+      accel_significance: 3.0        # an observed acceleration moves the mean beyond this many stds [0, 10]
       max_observed_decel: 4.0        # clip of the observed deceleration (m/s^2) [0, 10]
       max_observed_accel: 0.0        # clip of the observed acceleration (m/s^2) [0, 10]
       seed: 0                        # random seed of the motion hypotheses [0, 2.14748e+09]

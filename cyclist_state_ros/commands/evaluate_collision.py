@@ -115,11 +115,16 @@ def run(args: argparse.Namespace) -> int:
     meta = {'source': args.source, 'pixel_noise_px': args.pixel_noise,
             'min_visible': args.min_visible, 'interrupted': interrupted, 'skipped': skipped}
     if args.synth is not None:
+        import hashlib
+        from cyclist_state_ros.data.synth import scenarios
+        # The scene draws are only reproducible with the same scenario module.
+        digest = hashlib.sha1(Path(scenarios.__file__).read_bytes()).hexdigest()[:12]
         meta.update(synth=args.synth, seed=args.seed, scenario=args.scenario,
-                    frames=args.frames, fps=args.fps, render_truth=args.render_truth)
+                    frames=args.frames, fps=args.fps, width=args.width, height=args.height,
+                    render_truth=args.render_truth, scenario_module_sha1=digest)
     else:
         meta.update(bags=str(args.bags))
-    out = {**out, 'run': meta} if len(filters) == 1 else {**out, 'run': meta}
+    out = {**out, 'run': meta}
 
     keys = ['sequences', 'recall', f'recall_at_{args.min_lead:g}s_lead', 'recall_at_1.5s_lead',
             'lead_time_median_s', 'lead_time_min_s', 'false_alarm_rate',

@@ -30,6 +30,7 @@ class CollisionParams:
     margin_m: float = 0.3             # footprint growth (cyclist's own size, safety), m. 0-3.
     n_samples: int = 200              # motion hypotheses per cyclist. 10-10000.
     maneuver_accel_sigma: float = 0.3   # per-hypothesis constant acceleration std, m/s^2. 0-5.
+    maneuver_accel_mean: float = 0.0    # mean of the hypotheses' acceleration, m/s^2. -3-1.
     maneuver_turn_sigma: float = 0.05   # per-hypothesis extra turn rate std, rad/s. 0-1.
     ttc_critical_s: float = 1.2       # CRITICAL: TTC at most this ... 0-10.
     p_critical: float = 0.5           # ... and probability at least this. 0-1.
@@ -43,6 +44,8 @@ class CollisionParams:
     ttc_hysteresis_s: float = 0.3     # ... and TTC <= threshold + this, s. 0-3.
     turn_decay_s: float = 1.0         # time constant of a predicted turn's fading, s. 0.1-100.
     use_observed_acceleration: bool = True  # carry the track's recent speed change forward
+    accel_window: int = 5             # recent track speeds the acceleration is fitted to. 4-8.
+    accel_significance: float = 3.0   # |a| must exceed this many stds to move the mean. 0-10.
     max_observed_decel: float = 4.0   # clip of the observed deceleration, m/s^2. 0-10.
     max_observed_accel: float = 0.0   # clip of the observed acceleration, m/s^2. 0-10.
     seed: int = 0                     # random seed of the hypotheses
@@ -133,16 +136,19 @@ def assess(track: Track, ego: EgoVehicle, ego_speed: float, ego_yaw_rate: float,
     poses = ego_poses(ego_speed, ego_yaw_rate, times)
     samples = track.filter.samples(params.n_samples, rng)
     # Observed braking (or speeding up) carries on over the horizon, with its uncertainty.
-    a_mean, a_sigma = track.acceleration()
+    a_mean, a_sigma = track.acceleration(params.accel_window)
     if params.use_observed_acceleration and math.isfinite(a_sigma):
         # Only a clear speed change moves the mean; a noisy one only widens the spread.
-        if abs(a_mean) < 3.0 * a_sigma:
+        if abs(a_mean) < params.accel_significance * a_sigma:
             a_mean = 0.0
         a_mean = float(np.clip(a_mean, -params.max_observed_decel, params.max_observed_accel))
     else:
         a_mean, a_sigma = 0.0, 0.0
     n = params.n_samples
-    accel = a_mean + rng.normal(0.0, math.hypot(params.maneuver_accel_sigma, a_sigma), n + 1)
+    # Hypotheses: the observed speed change plus an optional prior lean toward braking (road
+    # users tend to yield) and a symmetric manoeuvre spread.
+    accel = (a_mean + params.maneuver_accel_mean
+             + rng.normal(0.0, math.hypot(params.maneuver_accel_sigma, a_sigma), n + 1))
     turn = rng.normal(0.0, params.maneuver_turn_sigma, n + 1)
     accel[0], turn[0] = a_mean, 0.0
     # Row 0: the mean motion (the reported path); rows 1..n: the hypotheses.

@@ -614,11 +614,11 @@ class Track:
         mean, _ = self.filter.mean_cov()
         self.speed_history.append((time, math.hypot(mean[2], mean[3])))
 
-    def acceleration(self, min_span_s: float = 0.3) -> tuple[float, float]:
-        """Least-squares slope of the recent speeds and its std (0, inf when too few)."""
+    def acceleration(self, window: int = 8, min_span_s: float = 0.3) -> tuple[float, float]:
+        """Least-squares slope of the last `window` speeds and its std (0, inf when too few)."""
         if len(self.speed_history) < 4:
             return 0.0, math.inf
-        t, v = np.array(self.speed_history).T
+        t, v = np.array(self.speed_history)[-max(window, 4):].T
         if t[-1] - t[0] < min_span_s:
             return 0.0, math.inf
         tc = t - t.mean()
