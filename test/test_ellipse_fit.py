@@ -157,3 +157,32 @@ def test_real_benchmark_image(shared_data):
     assert len(balls) == 6
     for t in balls:
         assert max(ellipse_overlap(f.ellipse, t) for f in found) > 0.9
+
+
+def test_closed_form_eigenvectors_match_lapack():
+    from cyclist_state_ros.core.ellipse_fit import _eigenvectors_3x3
+    rng = np.random.default_rng(0)
+    m = rng.normal(size=(200, 3, 3))
+    vectors, real = _eigenvectors_3x3(m)
+    values, _ = np.linalg.eig(m)
+    for k in range(len(m)):
+        for j in np.nonzero(real[k])[0]:
+            v = vectors[k, :, j]
+            lam = v @ m[k] @ v
+            assert np.linalg.norm(m[k] @ v - lam * v) < 1e-8
+            assert np.min(np.abs(values[k] - lam)) < 1e-8
+        assert real[k].sum() == np.sum(np.abs(values[k].imag) < 1e-9)
+
+
+def test_direct_least_squares_recovers_an_ellipse_from_points():
+    from cyclist_state_ros.core.ellipse_fit import _design, _fit_scatter, _geometric
+    truth = Ellipse(30.0, 20.0, 12.0, 5.0, 2.0)
+    t = np.linspace(0, 1.2 * np.pi, 40)            # a bit over half the perimeter
+    c, s = math.cos(truth.angle), math.sin(truth.angle)
+    x = truth.center_x + 12 * np.cos(t) * c - 5 * np.sin(t) * s
+    y = truth.center_y + 12 * np.cos(t) * s + 5 * np.sin(t) * c
+    d = _design((x - 30) / 15, (y - 20) / 15)
+    conic, ok = _fit_scatter((d.T @ d)[None])
+    geo, ok_geo = _geometric(conic, (30.0, 20.0), 15.0)
+    assert ok[0] and ok_geo[0]
+    assert geo[0] == pytest.approx([30, 20, 12, 5, 2.0], abs=1e-6)
