@@ -185,14 +185,19 @@ def bench_synthetic(source: str, count: int, seed: int, synth_root: Path | None)
     evaluations = {name: DetectionEvaluation() for name in DETECTORS}
     times: dict[str, list[float]] = {name: [] for name in DETECTORS}
     cpu: dict[str, list[float]] = {name: [] for name in DETECTORS}
+    # Also split by view: side-on (axis ratio >= 0.3) and edge-on (< 0.3) wheels.
+    by_view = {view: {name: DetectionEvaluation() for name in DETECTORS}
+               for view in ('side_on', 'edge_on')}
     crops = _synthetic_wheel_crops(source, count, seed, synth_root)
     for image, box, truth in tqdm(crops, total=count, desc=f'synthetic ({source})', unit='crop'):
+        view = 'side_on' if truth.semi_minor >= 0.3 * truth.semi_major else 'edge_on'
         gray = to_gray(image)
         start, start_cpu = time.perf_counter(), time.thread_time()
         fitted = fit_wheel_ellipse(gray, box, params)
         times['ours'].append(1000.0 * (time.perf_counter() - start))
         cpu['ours'].append(1000.0 * (time.thread_time() - start_cpu))
         evaluations['ours'].add_image([fitted.ellipse] if fitted else [], [truth])
+        by_view[view]['ours'].add_image([fitted.ellipse] if fitted else [], [truth])
         crop, x0, y0, scale = _crop_like_ours(gray, box, params)
         for name in ('cv_findEllipses', 'cv_EdgeDrawing'):
             start, start_cpu = time.perf_counter(), time.thread_time()
@@ -205,8 +210,12 @@ def bench_synthetic(source: str, count: int, seed: int, synth_root: Path | None)
                 best = [Ellipse(e.center_x / scale + x0, e.center_y / scale + y0,
                                 e.semi_major / scale, e.semi_minor / scale, e.angle)]
             evaluations[name].add_image(best, [truth])
-    return {name: _summary(evaluations[name], times[name], cpu[name], 'ms_per_crop')
-            for name in DETECTORS}
+            by_view[view][name].add_image(best, [truth])
+    out = {name: _summary(evaluations[name], times[name], cpu[name], 'ms_per_crop')
+           for name in DETECTORS}
+    for name in DETECTORS:
+        out[name]['by_view'] = {view: by_view[view][name].main.as_dict() for view in by_view}
+    return out
 
 
 def _print_table(title: str, results: dict, time_key: str) -> None:
@@ -221,8 +230,9 @@ def _print_table(title: str, results: dict, time_key: str) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument('--real', type=Path, default=DEFAULT_REAL.resolve(),
-                        help='ellipse_bench folder with images/ and gt/ (default: shared data)')
+    parser.add_argument('--real', default=str(DEFAULT_REAL.resolve()),
+                        help='ellipse_bench folder with images/ and gt/ (default: shared data); '
+                             '"none" skips it')
     parser.add_argument('--synthetic', choices=('wheels', 'renderer', 'none'), default='wheels')
     parser.add_argument('--synth-root', type=Path, default=None,
                         help='output folder of `cyclist-state synth` (for --synthetic renderer)')
@@ -233,7 +243,8 @@ def main(argv: list[str] | None = None) -> int:
     _require_contrib()
     cv2.setNumThreads(1)
     report = {'opencv': cv2.__version__}
-    if args.real:
+    if args.real != 'none':
+        args.real = Path(args.real)
         if not (args.real / 'images').is_dir():
             raise SystemExit(f'{args.real}: no images/ folder')
         report['real'] = bench_real(args.real)
@@ -244,6 +255,11 @@ def main(argv: list[str] | None = None) -> int:
         report['synthetic_source'] = args.synthetic
         _print_table(f'synthetic wheel crops ({args.synthetic}, {args.crops}, seed {args.seed})',
                      report['synthetic'], 'ms_per_crop')
+        for name, r in report['synthetic'].items():
+            views = '  '.join(f'{view}: F {v["f_measure"]:.3f} (P {v["precision"]:.3f} R '
+                              f'{v["recall"]:.3f}, {v["n_gt"]} crops)'
+                              for view, v in r['by_view'].items())
+            print(f'  {name:16s} {views}')
     if 'real' in report:
         ours = report['real']['ours']['f_measure']
         others = max(report['real'][n]['f_measure'] for n in DETECTORS[1:])
