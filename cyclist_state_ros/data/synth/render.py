@@ -35,7 +35,8 @@ from cyclist_state_ros.data.synth.primitives import (NEAR, RIM, TYRE, Primitive,
                                                      rasterize)
 from cyclist_state_ros.data.synth.scenarios import SceneSpec
 from cyclist_state_ros.data.synth.scene import (Lighting, build_road_texture, build_sky_panorama,
-                                                build_static_scene, sample_lighting)
+                                                build_static_scene, car_primitives,
+                                                sample_lighting, sample_traffic)
 
 IMAGE_SUFFIXES = ('.jpg', '.jpeg', '.png', '.bmp')
 
@@ -108,6 +109,7 @@ class SequenceRenderer:
         res = 0.03 if w >= 1800 else (0.045 if w >= 900 else 0.06)
         self.texture = build_road_texture(rng, scene.road, self.s_range, resolution=res)
         self.static = build_static_scene(rng, scene, self.lighting, (-10.0, s_far - 20.0))
+        self.traffic = sample_traffic(rng, scene, self._cyclist_road_points)
         if backgrounds:
             # A photo has its own buildings and trees: keep only the small street furniture.
             self.static.objects = [o for o in self.static.objects
@@ -153,6 +155,17 @@ class SequenceRenderer:
         self.luts = [np.clip(255.0 * (np.arange(256) / 255.0 * g) ** (1.0 / gamma), 0, 255
                              ).astype(np.uint8) for g in self.effects.gain]
         self.sun_dir = self.lighting.to_sun
+
+    def _cyclist_road_points(self, t: np.ndarray) -> np.ndarray:
+        """(cyclists * 3, T, 2) road coordinates of every cyclist's contacts and midpoint."""
+        out = []
+        curvature = self.scene.road.curvature
+        for cyc in self.scene.cyclists:
+            rear, front = cyc.motion.contacts(t)
+            for p in (rear, front, 0.5 * (rear + front)):
+                sd = world_to_road(p[:, 0], p[:, 1], curvature)
+                out.append(np.stack(sd, axis=-1))
+        return np.array(out).reshape(-1, len(t), 2) if out else np.zeros((0, len(t), 2))
 
     # ------------------------------------------------------------ background
 
@@ -272,6 +285,23 @@ class SequenceRenderer:
             out.append((float(np.hypot(cb[0] - self.camera.x, cb[1] - self.camera.y)), prims))
         return out
 
+    def _traffic_to_base(self, t: float, ex: float, ey: float, eyaw: float
+                         ) -> list[tuple[float, list]]:
+        out = []
+        c, s = math.cos(eyaw), math.sin(eyaw)
+        rot = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
+        off = np.array([ex, ey, 0.0])
+        for car in self.traffic:
+            prims, centre = car_primitives(car.look, self.scene.road, self.lighting,
+                                           float(car.s_at(t)), car.d, reverse=car.speed < 0)
+            cb = world_to_base(centre.reshape(1, 2), ex, ey, eyaw)[0]
+            if cb[0] < self.camera.x + 1.0 or cb[0] > 250.0:
+                continue  # beside or behind the camera, or too far to matter
+            moved = [Primitive(p.kind, [(q - off) @ rot.T for q in p.points], p.color, p.part,
+                               p.radius, p.min_px, p.casts_shadow) for p in prims]
+            out.append((float(np.hypot(cb[0] - self.camera.x, cb[1] - self.camera.y)), moved))
+        return out
+
     def _shadow_of(self, prim: Primitive) -> Primitive:
         """The primitive's shadow on the road: its points moved along the sun's rays to z = 0."""
         sun = self.sun_dir
@@ -308,6 +338,8 @@ class SequenceRenderer:
         objects: list[tuple[float, int, list[Primitive]]] = []
         for dist, prims in self._static_to_base(ex, ey, eyaw):
             objects.append((dist, -1, prims))
+        for dist, prims in self._traffic_to_base(t, ex, ey, eyaw):
+            objects.append((dist, -2, prims))
         for k, prims in enumerate(cyc_prims):
             st = states[k]
             objects.append((float(np.hypot(st['x'] - cam.x, st['y'] - cam.y)), k, prims))

@@ -104,7 +104,7 @@ class SceneSpec:
         return np.arange(self.frames) / self.fps
 
 
-class ScenarioError(RuntimeError):
+class ScenarioError(ValueError):
     """No draw met the scenario's outcome constraints (e.g. a sequence far too short)."""
 
 

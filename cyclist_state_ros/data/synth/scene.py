@@ -430,27 +430,108 @@ def _street_item(rng: np.random.Generator, kind: str, s_c: float, d_c: float, si
     return StaticObject(prims, base[:2], str(kind))
 
 
-def _parked_car(rng: np.random.Generator, road: RoadLayout, lighting: Lighting, s_c: float,
-                d_c: float, side: int) -> StaticObject:
-    colour = np.array(rng.integers(20, 235, 3), dtype=float)
-    length, width = rng.uniform(3.8, 4.8), rng.uniform(1.65, 1.85)
+@dataclass(frozen=True)
+class CarLook:
+    """Size and colours of a car (parked or moving)."""
+
+    length: float
+    width: float
+    colour: tuple[float, float, float]
+    wheel_radius: float
+    hub_grey: float
+    cabin_offset: float
+
+
+def sample_car_look(rng: np.random.Generator) -> CarLook:
+    return CarLook(length=float(rng.uniform(3.8, 4.8)), width=float(rng.uniform(1.65, 1.85)),
+                   colour=tuple(float(v) for v in rng.integers(20, 235, 3)),
+                   wheel_radius=float(rng.uniform(0.29, 0.34)),
+                   hub_grey=float(rng.uniform(90, 190)),
+                   cabin_offset=float(rng.uniform(-0.4, 0.1)))
+
+
+def car_primitives(look: CarLook, road: RoadLayout, lighting: Lighting, s_c: float, d_c: float,
+                   reverse: bool = False) -> tuple[list[Primitive], np.ndarray]:
+    """A car standing at road coordinates, along the road (reverse: facing the other way)."""
+    colour = np.array(look.colour)
+    length, width = look.length, look.width
+    cabin = look.cabin_offset * (-1 if reverse else 1)
     prims = _box_faces((s_c, d_c), (length, width, 0.75), 0.3, road, colour, lighting)
-    prims += _box_faces((s_c - 0.2, d_c), (length * 0.5, width * 0.9, 0.5), 1.05, road,
+    prims += _box_faces((s_c + cabin, d_c), (length * 0.5, width * 0.9, 0.5), 1.05, road,
                         colour * 0.45 + 20, lighting)
     yaw = float(road_heading(np.array([s_c]), road.curvature)[0])
     fwd = np.array([math.cos(yaw), math.sin(yaw), 0.0])
     left = np.array([-fwd[1], fwd[0], 0.0])
     x, y = road_to_world(np.array([s_c]), np.array([d_c]), road.curvature)
     centre = np.array([x[0], y[0], 0.0])
-    r = rng.uniform(0.29, 0.34)
+    r = look.wheel_radius
     tyre = tuple(int(v) for v in np.full(3, 25 * (lighting.ambient + 0.4)))
-    hubc = tuple(int(v) for v in np.full(3, rng.uniform(90, 190) * (lighting.ambient + 0.3)))
+    hubc = tuple(int(v) for v in np.full(3, look.hub_grey * (lighting.ambient + 0.3)))
+    up = np.array([0.0, 0.0, 1.0])
+    heading = -1.0 if reverse else 1.0
+    lit = lighting.ambient + 0.5
+    lamp_front = tuple(int(v) for v in np.clip(np.array([200, 235, 245]) * lit, 0, 255))
+    lamp_rear = tuple(int(v) for v in np.clip(np.array([30, 30, 200]) * lit, 0, 255))
+    for end, lamp in ((1.0, lamp_front), (-1.0, lamp_rear)):
+        face = centre + fwd * (heading * end * (length / 2 + 0.01))
+        for side in (1.0, -1.0):
+            c0 = face + left * side * (width / 2 - 0.3) + up * 0.85
+            quad = np.stack([c0 - left * 0.15 - up * 0.07, c0 + left * 0.15 - up * 0.07,
+                             c0 + left * 0.15 + up * 0.07, c0 - left * 0.15 + up * 0.07])
+            prims.append(Primitive('poly', [quad], lamp, OBJECT, casts_shadow=False))
     for ax in (length * 0.32, -length * 0.32):
         for lat in (width / 2 + 0.01, -width / 2 - 0.01):
             wc = centre + fwd * ax + left * lat + [0, 0, r]
-            prims.append(Primitive('poly', [circle_points(wc, fwd, np.array([0, 0, 1.0]), r, 40)],
-                                   tyre, OBJECT))
+            prims.append(Primitive('poly', [circle_points(wc, fwd, up, r, 40)], tyre, OBJECT))
             prims.append(Primitive('poly', [circle_points(wc + left * np.sign(lat) * 0.01, fwd,
-                                                          np.array([0, 0, 1.0]), r * 0.6, 32)],
-                                   hubc, OBJECT))
-    return StaticObject(prims, centre[:2], 'car')
+                                                          up, r * 0.6, 32)], hubc, OBJECT))
+    return prims, centre[:2]
+
+
+@dataclass(frozen=True)
+class MovingCar:
+    """A car driving along the road at constant speed (negative: toward the ego)."""
+
+    look: CarLook
+    s0: float
+    d: float
+    speed: float
+
+    def s_at(self, t: float | np.ndarray) -> float | np.ndarray:
+        return self.s0 + self.speed * np.asarray(t)
+
+
+def sample_traffic(rng: np.random.Generator, scene: SceneSpec, path_sd_at) -> list[MovingCar]:
+    """Oncoming cars in the other lane and cars pulling away ahead in the ego's lane; each kept
+    >= 3 m from every cyclist at all times (path_sd_at(t) -> (N, 2) cyclist road points)."""
+    road = scene.road
+    ego_v = scene.ego_motion.speed
+    t = np.linspace(0.0, scene.duration + 2.0, 120)
+    cyclists = path_sd_at(t)  # (cyclists * points, T, 2)
+    cars = []
+    for _ in range(int(rng.integers(0, 4))):
+        if rng.random() < 0.7:
+            speed = -float(rng.uniform(5.0, 14.0))
+            d = road.lane_width + float(rng.uniform(-0.3, 0.3))
+            s0 = float(rng.uniform(15.0, 40.0 + (ego_v - speed) * scene.duration))
+        else:
+            speed = ego_v + float(rng.uniform(1.0, 5.0))
+            d = float(rng.uniform(-0.2, 0.2))
+            s0 = float(rng.uniform(12.0, 40.0))
+        car = MovingCar(sample_car_look(rng), s0, d, speed)
+        cs = car.s_at(t)
+        if len(cyclists):
+            gap = np.hypot(cyclists[..., 0] - cs[None, :], cyclists[..., 1] - car.d)
+            if gap.min() < 3.0:
+                continue
+        if any(np.min(np.abs(car.s_at(t) - o.s_at(t))) < 7.0 and abs(o.d - car.d) < 1.5
+               for o in cars):
+            continue
+        cars.append(car)
+    return cars
+
+
+def _parked_car(rng: np.random.Generator, road: RoadLayout, lighting: Lighting, s_c: float,
+                d_c: float, side: int) -> StaticObject:
+    prims, centre = car_primitives(sample_car_look(rng), road, lighting, s_c, d_c)
+    return StaticObject(prims, centre, 'car')
