@@ -210,6 +210,8 @@ def bicycle_primitives(spec: BicycleSpec, pose: BicyclePose, index: int, light: 
                            radius=0.12 * s))
     neck_dir = np.array([math.sin(lean * 0.4), 0.0, math.cos(lean * 0.4)])
     head = shoulder_center + 0.2 * s * neck_dir
+    # Looking around: the head turns and tilts a little toward the side it looks to.
+    head = head + np.array([0.02 * math.cos(spec.head_turn), 0.05 * math.sin(spec.head_turn), 0.0])
     prims.append(Primitive('sphere', [world(head.reshape(1, 3))], skin, RIDER, radius=0.105 * s))
     if spec.helmet_color is not None:
         prims.append(Primitive('sphere', [world((head + [0.0, 0.0, 0.035 * s]).reshape(1, 3))],

@@ -107,6 +107,8 @@ class SequenceRenderer:
         s_far = ego.speed * scene.duration + 160.0
         self.s_range = (-25.0, s_far)
         res = 0.03 if w >= 1800 else (0.045 if w >= 900 else 0.06)
+        # Long sequences: coarser texels so the texture stays under ~12000 rows (~70 MB).
+        res = max(res, (self.s_range[1] - self.s_range[0]) / 12000.0)
         self.texture = build_road_texture(rng, scene.road, self.s_range, resolution=res)
         self.static = build_static_scene(rng, scene, self.lighting, (-10.0, s_far - 20.0))
         self.traffic = sample_traffic(rng, scene, self._cyclist_road_points)
