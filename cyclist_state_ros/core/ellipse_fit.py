@@ -672,7 +672,7 @@ def _candidates(e: _Edges, params: EllipseFitParams, box_mode: bool,
     ok &= geo[:, 3] >= params.min_axis_ratio * geo[:, 2]
     ok &= geo[:, 2] <= 2.0 * max(h, w)
     geo = geo[ok]
-    support, visible = _support(geo, e)
+    support, visible = _support(geo, e, n_samples=64)
     return _Scored(geo, support, visible, n_arcs, n_candidates)
 
 
@@ -777,7 +777,12 @@ def _distinct_best(geo: np.ndarray, score: np.ndarray, count: int) -> np.ndarray
     cells = np.stack([np.floor(geo[order, 0] / (0.15 * size)), np.floor(geo[order, 1] / (0.15 * size)),
                       np.floor(np.log(geo[order, 2]) / 0.06), np.floor(np.log(geo[order, 3]) / 0.06),
                       np.floor(geo[order, 4] / 0.15)], axis=1)
-    _, first = np.unique(cells, axis=0, return_index=True)
+    # One int64 key per cell (each coordinate offset into 12 bits) for a fast 1-D unique.
+    cells = cells.astype(np.int64) - cells.min(axis=0).astype(np.int64)
+    key = np.zeros(len(cells), np.int64)
+    for column in range(cells.shape[1]):
+        key = (key << 12) + np.minimum(cells[:, column], 4095)
+    _, first = np.unique(key, return_index=True)
     return order[np.sort(first)[:count]]
 
 
