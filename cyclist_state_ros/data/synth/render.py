@@ -18,6 +18,7 @@ Ground truth from the same geometry:
 from __future__ import annotations
 
 from dataclasses import dataclass
+import functools
 import math
 from pathlib import Path
 
@@ -91,6 +92,18 @@ def load_backgrounds(folder: Path) -> list[Path]:
     return files
 
 
+@functools.lru_cache(maxsize=4)
+def _ground_hits(camera: CameraModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Road hit point (base_link) of every pixel's ray, per camera (shared by sequences)."""
+    h, w = camera.height, camera.width
+    vv, uu = np.mgrid[0:h, 0:w].astype(np.float64)
+    pts, hits = camera.pixel_to_plane(np.stack([uu.ravel(), vv.ravel()], axis=1))
+    dist = np.hypot(pts[:, 0] - camera.x, pts[:, 1] - camera.y)
+    for a in (pts, hits, dist):
+        a.setflags(write=False)
+    return pts, hits, dist
+
+
 class SequenceRenderer:
     """Renders the frames of one SceneSpec; all randomness comes from the given seed."""
 
@@ -117,9 +130,7 @@ class SequenceRenderer:
             self.static.objects = [o for o in self.static.objects
                                    if o.name in ('sign', 'pole', 'bollard', 'car')]
         # Ground pixels: base_link hit points of the rays (fixed while the camera rides along).
-        vv, uu = np.mgrid[0:h, 0:w].astype(np.float64)
-        pts, hits = camera.pixel_to_plane(np.stack([uu.ravel(), vv.ravel()], axis=1))
-        dist = np.hypot(pts[:, 0] - camera.x, pts[:, 1] - camera.y)
+        pts, hits, dist = _ground_hits(camera)
         ground = hits & (dist < 400.0)
         self.ground = ground.reshape(h, w)
         self.ground_u8 = self.ground.astype(np.uint8)

@@ -96,9 +96,14 @@ def build_road_texture(rng: np.random.Generator, road: RoadLayout, s_range: tupl
     palette = np.stack([verge, walk, kerb_col, asphalt]).astype(np.float32)
     tex[:] = palette[zone][None, :, :]
     # Asphalt and verge grain at several scales.
+    # Per-texel grain comes from a tile repeated along the road (cheap; the coarser layers
+    # hide the repetition every ~20 m).
+    tile_rows = min(rows, 512)
+    fine = np.tile(rng.standard_normal((tile_rows, cols)).astype(np.float32),
+                   (rows // tile_rows + 1, 1))[:rows]
     grain = (smooth_noise(rng, (rows, cols), 60) * rng.uniform(4, 12)
              + smooth_noise(rng, (rows, cols), 6) * rng.uniform(3, 8)
-             + rng.standard_normal((rows, cols)).astype(np.float32) * rng.uniform(4, 10))
+             + fine * rng.uniform(4, 10))
     tex += grain[:, :, None]
     if rng.random() < 0.7:  # worn tyre tracks in the ego lane and the oncoming lane
         for centre in (-0.8, 0.8, road.lane_width - 0.8, road.lane_width + 0.8):
