@@ -16,7 +16,8 @@ IMAGE_SUFFIXES = ('.png', '.jpg', '.jpeg', '.bmp', '.tif', '.tiff', '.ppm', '.pg
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--images', type=Path, required=True, help='folder of images')
     parser.add_argument('--gt', type=Path, required=True,
-                        help='folder of gt_<image name>.txt files (N, then N lines xc yc a b theta)')
+                        help='folder of gt_<image name>.txt files (N, then N lines '
+                             'xc yc a b theta)')
     parser.add_argument('--boxes', type=Path, default=None,
                         help='VIA region JSON: fit one ellipse per labelled region box (box mode)')
     parser.add_argument('--overlap', type=float, default=0.8,

@@ -12,20 +12,30 @@ Steps, all vectorised over arcs and candidates:
    (which side of the box diagonal its pixels lie on). With the sign this gives the quadrant class
    I (top right), II (top left), III (bottom left), IV (bottom right). Short and straight arcs go.
 4. Arc pairs and triplets from consecutive quadrants under the mutual-position constraints (II
-   left of I, III below II, IV right of III, I above IV); in box mode also opposite pairs and
-   four-arc sets, with a few arcs per quadrant.
+   left of I, III below II, IV right of III, I above IV). Whole image: triplets of two pairs that
+   share an arc, each pair's facing ends near each other and each pair fitting one ellipse. Box
+   mode: every set of 2-4 arcs (one per quadrant) among the longest few per quadrant.
 5. Ellipse estimation: direct least squares (Fitzgibbon, in the numerically stable Halir-Flusser
    form) from per-arc scatter matrices, so a candidate's fit costs one 6x6 sum and a 3x3 eigen
    problem. Each arc's approximate geometric (Sampson) RMS distance to the fit must stay small.
 6. Validation: `support` = fraction of the ellipse perimeter (arc-length weighted samples) that has
    an edge pixel within 1 px whose gradient direction agrees with the ellipse normal (within about
-   34 degrees) with one polarity all round (inward or outward, whichever backs more). Survivors are refined by refitting to all agreeing edge pixels near them.
+   34 degrees) with one polarity all round (inward or outward, whichever backs more).
+   Survivors are refined by refitting to all agreeing (sub-pixel) edge pixels near them.
 7. Clustering: near-duplicate ellipses (center, axes, angle) keep only the best supported.
 
+8. Box mode picks one ellipse: ranked by support x (0.25 + 0.75 x IoU of the ellipse's bounds with
+   the box); then the tyre, not the rim: the largest well-supported ellipse concentric with the
+   best (same centre, shape and angle, 4-40 % larger), and if the pick is still bright inside and
+   dark just outside (a rim inside a dark tyre), an outward search along its normals for the
+   tyre's outer edge on the smoothed image (Canny often misses dark rubber on a dark road).
+   None, with the reason, when nothing is supported well enough.
+
 Box mode (`fit_wheel_ellipse`) works on the box plus a margin, resized so that its longer side is
-`work_size` px (small crops are upscaled), and picks the tyre's outer contour: among the
-well-supported candidates that fit the box, the largest one concentric with the best.
-Angles follow core.types.Ellipse: major axis from image +x toward +y, in [0, pi).
+`work_size` px (small crops are upscaled; thin edge-on boxes keep their short side >= work_size/3).
+Whole-image mode (`detect_ellipses`) uses EllipseFitParams.full_image() unless told otherwise.
+Angles follow core.types.Ellipse: major axis from image +x toward +y, in [0, pi). Coordinates are
+0-based pixel centres (OpenCV / numpy).
 """
 from __future__ import annotations
 
@@ -63,7 +73,7 @@ class EllipseFitParams:
     max_arc_residual: float = 1.2
     """An arc may lie at most this RMS distance (px) from its candidate ellipse."""
     min_support: float = 0.45
-    """Ellipses whose perimeter is less supported than this are rejected; in box mode 'no good one'."""
+    """Ellipses less supported than this are rejected; in box mode: 'no good ellipse'."""
     min_axis_ratio: float = 0.08
     """Smallest semi-minor / semi-major accepted (edge-on wheels go down to about 0.1)."""
     max_residual: float = 1.5
@@ -109,7 +119,8 @@ class EllipseFitParams:
             low, high = self.RANGES[f.name]
             value = getattr(self, f.name)
             if not (low <= value <= high):
-                raise ValueError(f'ellipse fit parameter {f.name}={value!r} is outside [{low}, {high}]')
+                raise ValueError(f'ellipse fit parameter {f.name}={value!r} is outside '
+                                 f'[{low}, {high}]')
 
     @classmethod
     def descriptions(cls) -> dict[str, str]:
@@ -118,7 +129,7 @@ class EllipseFitParams:
 
 
 _PARAM_DOCS = {
-    'canny_percentile': 'Canny high threshold = this percentile of gradient magnitude (low = 0.4x)',
+    'canny_percentile': 'Canny high threshold = this percentile of gradient magnitude (low 0.4x)',
     'blur_sigma': 'Gaussian blur sigma before the derivatives (working-image px)',
     'min_arc_length': 'arcs with fewer edge pixels are dropped (working-image px)',
     'max_arc_residual': 'largest RMS distance (px) of an arc from its candidate ellipse',
@@ -161,7 +172,8 @@ def to_gray(image: np.ndarray, encoding: str | None = None) -> np.ndarray:
         image = np.ascontiguousarray(image)
         if image.dtype != np.uint8:
             raise ValueError(f'image dtype must be uint8, got {image.dtype}')
-        gray = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY if encoding == 'bgr8' else cv2.COLOR_RGB2GRAY)
+        code = cv2.COLOR_BGR2GRAY if encoding == 'bgr8' else cv2.COLOR_RGB2GRAY
+        gray = cv2.cvtColor(image, code)
     else:
         raise ValueError(f'image must be (H, W), (H, W, 1) or (H, W, 3), got shape {image.shape}')
     if gray.dtype != np.uint8:
@@ -275,8 +287,8 @@ def _arcs(e: _Edges, params: EllipseFitParams) -> _Arcs:
     arc_sign[lab] = sign[ys, xs]
     # Convexity: offset of the mean point from the box diagonal joining the arc's ends.
     with np.errstate(invalid='ignore', divide='ignore'):
-        neg_offset = (bw * (my - y_min) - bh * (mx - x_min)) / (bw * bh)          # I: < 0, III: > 0
-        pos_offset = (bw * (my - y_max) + bh * (mx - x_min)) / (bw * bh)          # II: < 0, IV: > 0
+        neg_offset = (bw * (my - y_min) - bh * (mx - x_min)) / (bw * bh)    # I: < 0, III: > 0
+        pos_offset = (bw * (my - y_max) + bh * (mx - x_min)) / (bw * bh)    # II: < 0, IV: > 0
     offset = np.where(arc_sign < 0, neg_offset, pos_offset)
     keep &= np.abs(offset) >= _STRAIGHTNESS_MIN
     quadrant = np.where(arc_sign < 0, np.where(offset < 0, 0, 2), np.where(offset < 0, 1, 3))
@@ -490,7 +502,8 @@ def _geometric(conic: np.ndarray, origin: tuple[float, float], scale: float
         x0 = (b * e - 2 * c * d) / det
         y0 = (b * d - 2 * a * e) / det
         fc = f + 0.5 * (d * x0 + e * y0)
-        q = np.stack([np.stack([a, b / 2], -1), np.stack([b / 2, c], -1)], -2) / (-fc)[:, None, None]
+        q = (np.stack([np.stack([a, b / 2], -1), np.stack([b / 2, c], -1)], -2)
+             / (-fc)[:, None, None])
     ok = np.isfinite(q).all(axis=(1, 2)) & (det > 0)
     q = np.where(ok[:, None, None], q, np.eye(2))
     evals, evecs = np.linalg.eigh(q)
@@ -774,8 +787,10 @@ def _distinct_best(geo: np.ndarray, score: np.ndarray, count: int) -> np.ndarray
     the others (the tyre's outer contour behind many copies of the rim)."""
     order = np.argsort(-score, kind='stable')
     size = np.maximum(geo[order, 3], 2.0)
-    cells = np.stack([np.floor(geo[order, 0] / (0.15 * size)), np.floor(geo[order, 1] / (0.15 * size)),
-                      np.floor(np.log(geo[order, 2]) / 0.06), np.floor(np.log(geo[order, 3]) / 0.06),
+    cells = np.stack([np.floor(geo[order, 0] / (0.15 * size)),
+                      np.floor(geo[order, 1] / (0.15 * size)),
+                      np.floor(np.log(geo[order, 2]) / 0.06),
+                      np.floor(np.log(geo[order, 3]) / 0.06),
                       np.floor(geo[order, 4] / 0.15)], axis=1)
     # One int64 key per cell (each coordinate offset into 12 bits) for a fast 1-D unique.
     cells = cells.astype(np.int64) - cells.min(axis=0).astype(np.int64)

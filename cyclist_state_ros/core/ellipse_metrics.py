@@ -81,7 +81,8 @@ def overlap_matrix(detections: Sequence[Ellipse], truths: Sequence[Ellipse]) -> 
 
 
 def match_greedy(overlaps: np.ndarray, threshold: float) -> list[tuple[int, int, float]]:
-    """One-to-one (detection, truth, overlap) matches, greedily by decreasing overlap >= threshold."""
+    """One-to-one (detection, truth, overlap) matches, greedily by decreasing overlap >= threshold.
+    """
     overlaps = np.asarray(overlaps, dtype=float)
     if overlaps.size == 0:
         return []
@@ -130,7 +131,8 @@ class DetectionScore:
 
 @dataclass
 class DetectionEvaluation:
-    """Accumulates images; scores at the main threshold and along CURVE_THRESHOLDS (micro-average)."""
+    """Accumulates images; scores at the main threshold and along CURVE_THRESHOLDS (counts summed
+    over images)."""
 
     threshold: float = DEFAULT_OVERLAP
     curve_thresholds: tuple[float, ...] = CURVE_THRESHOLDS
@@ -186,7 +188,8 @@ def read_gt_file(path: str | Path, one_based: bool = True) -> list[Ellipse]:
         try:
             xc, yc, a, b, theta = (float(v) for v in fields[:5])
         except ValueError:
-            raise ValueError(f'{path}:{number}: expected "xc yc a b theta", got {line!r}') from None
+            raise ValueError(f'{path}:{number}: expected "xc yc a b theta", '
+                             f'got {line!r}') from None
         if len(fields) < 5 or not (a > 0 and b > 0) or not all(
                 math.isfinite(v) for v in (xc, yc, a, b, theta)):
             raise ValueError(f'{path}:{number}: expected "xc yc a b theta" with a, b > 0, '

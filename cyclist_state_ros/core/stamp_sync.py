@@ -42,7 +42,7 @@ class ApproximateStampSync(Generic[A, B]):
         self._queues: tuple[deque, deque] = (deque(), deque())
 
     def add(self, stream: int, stamp_ns: int, item) -> list[tuple[A, B]]:
-        """Feeds one item; returns the pairs (stream-0 item, stream-1 item) it completed (0 or 1)."""
+        """Feeds one item; returns the pairs (stream-0 item, stream-1 item) it completed (0/1)."""
         if stream not in (0, 1):
             raise ValueError(f'stream must be 0 or 1, got {stream}')
         stamp_ns = int(stamp_ns)

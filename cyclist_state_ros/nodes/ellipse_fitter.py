@@ -5,7 +5,7 @@
 | in        | /camera/image_raw (image_topic)        | sensor_msgs/Image bgr8, rgb8, mono8     |
 | in        | /cyclist/wheels (wheels_topic)         | cyclist_state_msgs/WheelDetectionArray  |
 | out       | /cyclist/ellipses (ellipses_topic)     | cyclist_state_msgs/WheelEllipseArray    |
-| out       | /cyclist/debug_image (debug_topic)     | sensor_msgs/Image overlay, if `debug_image` |
+| out       | /cyclist/debug_image (debug_topic)     | sensor_msgs/Image overlay (debug_image) |
 | out       | /diagnostics                           | rate, processing time, skipped inputs   |
 
 Images and detections are paired by header stamp (core.stamp_sync, queue_size and slop_s). Each
@@ -28,11 +28,11 @@ from cyclist_state_ros import conversions
 from cyclist_state_ros.core.ellipse_fit import EllipseFitParams, fit_wheel_ellipse, to_gray
 from cyclist_state_ros.core.stamp_sync import ApproximateStampSync
 from cyclist_state_ros.core.types import WheelEllipse
-from cyclist_state_ros.nodes.common import (ImageFormatError, RELIABILITY_CHOICES, StageDiagnostics,
-                                            array_to_image_msg, declare_bool, declare_float,
-                                            declare_int, declare_str, image_msg_to_array,
-                                            image_qos, publisher_events, result_qos, run_node,
-                                            subscription_events)
+from cyclist_state_ros.nodes.common import (ImageFormatError, RELIABILITY_CHOICES,
+                                            StageDiagnostics, array_to_image_msg, declare_bool,
+                                            declare_float, declare_int, declare_str,
+                                            image_msg_to_array, image_qos, publisher_events,
+                                            result_qos, run_node, subscription_events)
 
 _INT_PARAMS = {'min_arc_length', 'work_size', 'max_arcs_per_quadrant'}
 

@@ -3,17 +3,18 @@ against OpenCV's cv2.ximgproc.findEllipses (Jia et al. 2017) and cv2.ximgproc.Ed
 (EDCircles) ellipse detection.
 
 Needs opencv-contrib-python-headless, which cannot share a venv with the project's
-opencv-python-headless: run it through test/bench/ellipse_benchmark.sh, which makes build/venv-bench
-from requirements-bench.txt and puts the project on PYTHONPATH.
+opencv-python-headless: run it through test/bench/ellipse_benchmark.sh, which makes
+build/venv-bench from requirements-bench.txt and puts the project on PYTHONPATH.
 
 Datasets:
 - real: ../shared/data/ellipse_bench (images/ + gt/gt_<image>.txt), full-image mode for all three.
 - synthetic wheel crops: a detector-like box (margin + jitter) around each exactly known tyre
   ellipse. Source `renderer`: sequences rendered by `cyclist-state synth` (ground truth through
-  data/groundtruth.py); source `wheels`: core/ellipse_synth.py wheel images. Every detector gets the
-  same crop (box + margin, resized as our box mode resizes it) and its best-scored ellipse counts.
-Scores: precision / recall / F at overlap 0.8 (area of intersection / union of the filled ellipses),
-ms per image or crop (median), as a table and optionally JSON.
+  data/groundtruth.py); source `wheels`: core/ellipse_synth.py wheel images. Every detector gets
+  the same crop (box + margin, resized as our box mode resizes it); its best-scored ellipse counts.
+  Crops are also split by view: side-on (axis ratio >= 0.3) and edge-on (< 0.3).
+Scores: precision / recall / F at overlap 0.8 (area of intersection / union of the filled
+ellipses), ms per image or crop (median), as a table and optionally JSON.
 """
 from __future__ import annotations
 
@@ -129,10 +130,11 @@ def _synthetic_wheel_crops(source: str, count: int, seed: int, synth_root: Path 
 def _renderer_crops(rng: np.random.Generator, count: int, synth_root: Path | None,
                     min_visible: float = 0.5, min_axis_ratio: float = 0.1):
     """Wheels of `cyclist-state synth` sequences (ground truth via data/groundtruth.py): boxes are
-    the exact ellipse's bounds + 6 % margin + up to 8 % jitter per side, like a detector's. Skipped,
-    as outside the issue's range: wheels less than `min_visible` visible (occlusion, image border),
-    under 16 px tall, or more edge-on than `min_axis_ratio` (the renderer draws a tyre as a flat
-    ring, so at ratio 0.03 it is a 1-2 px line)."""
+    the exact ellipse's bounds + 6 % margin + up to 8 % jitter per side, like a detector's.
+    Skipped, as outside the issue's range: wheels less than `min_visible` visible (occlusion,
+    image border), under 16 px tall, or more edge-on than `min_axis_ratio` (the renderer draws a
+    tyre as a flat ring, so at ratio 0.03 it is a 1-2 px line). The renderer's visible_fraction
+    does not count the wheel's own rider, so rear wheels seen from behind may be mostly hidden."""
     from cyclist_state_ros.core.ellipse import ellipse_bounding_box
     from cyclist_state_ros.data.groundtruth import read_ground_truth
     from cyclist_state_ros.data.tdcb import tdcb_path
