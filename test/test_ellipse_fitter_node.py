@@ -88,7 +88,6 @@ def test_node_fits_matched_pairs_and_survives_bad_input():
                     wheels_pub.publish(conversions.detections_to_msg(header, w, h, boxes))
                 assert probe.spin_until(lambda: len(received) == i + 1, 30, check=alive), \
                     f'no ellipses for the {encoding} frame'
-                print(encoding, conversions.msg_to_ellipses(received[-1]))
                 out = received[-1]
                 assert out.header.stamp == header.stamp
                 assert out.header.frame_id == header.frame_id
