@@ -31,15 +31,16 @@ from cyclist_state_ros.core.types import Ellipse, WHEEL_FRONT, WHEEL_REAR
 from cyclist_state_ros.data.groundtruth import CyclistTruth, EgoTruth, FrameTruth, WheelTruth
 from cyclist_state_ros.data.synth.bicycle import BicyclePose, bicycle_primitives, circle_n_for
 from cyclist_state_ros.data.synth.geometry import world_to_base, world_to_road
-from cyclist_state_ros.data.synth.primitives import (NEAR, RIM, TYRE, Primitive, Projected,
-                                                     bbox_intersects, project_primitive,
-                                                     rasterize)
+from cyclist_state_ros.data.synth.primitives import (NEAR, OBJECT, RIM, TYRE, Primitive,
+                                                     Projected, bbox_intersects,
+                                                     project_primitive, rasterize)
 from cyclist_state_ros.data.synth.scenarios import SceneSpec
 from cyclist_state_ros.data.synth.scene import (Lighting, build_road_texture, build_sky_panorama,
                                                 build_static_scene, car_primitives,
                                                 sample_lighting, sample_traffic)
 
 IMAGE_SUFFIXES = ('.jpg', '.jpeg', '.png', '.bmp')
+HOOD_OWNER = -3  # owner id of the ego's bonnet in the draw order
 
 
 @dataclass
@@ -67,6 +68,7 @@ class Effects:
     noise_sigma: float
     jpeg_quality: int | None
     vignette: float
+    saturation: float = 1.0  # 0 grey .. 1 as rendered (real dash cameras are often washed out)
 
 
 def sample_effects(rng: np.random.Generator, lighting: Lighting, width: int) -> Effects:
@@ -79,7 +81,8 @@ def sample_effects(rng: np.random.Generator, lighting: Lighting, width: int) -> 
                                  else 0.0),
                    noise_sigma=float(rng.uniform(1.0, 7.0)),
                    jpeg_quality=int(rng.integers(35, 92)) if rng.random() < 0.5 else None,
-                   vignette=float(rng.uniform(0.0, 0.35)))
+                   vignette=float(rng.uniform(0.0, 0.35)),
+                   saturation=float(rng.uniform(0.35, 1.0)))
 
 
 def load_backgrounds(folder: Path) -> list[Path]:
@@ -138,7 +141,8 @@ class SequenceRenderer:
         self.ground_xy = (pts[ground, 0].astype(np.float64), pts[ground, 1].astype(np.float64))
         self.map_template = np.full((h, w), -10.0, np.float32)
         fog_distance = float(rng.uniform(120, 400) if not self.lighting.overcast
-                             else rng.uniform(70, 200))
+                             else rng.uniform(50, 200))
+        self.fog_distance = fog_distance
         dist_img = np.where(ground, dist, 1e6).reshape(h, w)
         self.haze = (1.0 - np.exp(-dist_img / fog_distance)).astype(np.float32)
         self.clear_weight = (1.0 - self.haze).astype(np.float32)
@@ -159,6 +163,7 @@ class SequenceRenderer:
         self.photo = None
         if backgrounds:
             self.photo = self._load_photo(rng, backgrounds)
+        self.hood = self._hood(rng)
         self.noise = (rng.standard_normal((h + 32, w + 32, 3)) * self.effects.noise_sigma
                       ).astype(np.float32)
         yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
@@ -179,6 +184,40 @@ class SequenceRenderer:
                 sd = world_to_road(p[:, 0], p[:, 1], curvature)
                 out.append(np.stack(sd, axis=-1))
         return np.array(out).reshape(-1, len(t), 2) if out else np.zeros((0, len(t), 2))
+
+    def _hood(self, rng: np.random.Generator) -> list[Projected]:
+        """The ego's bonnet along the bottom edge (TDCB frames show it), sometimes with a round
+        badge; image-space polygons drawn last, so they also occlude in the ground truth."""
+        if rng.random() < 0.4:
+            return []
+        w, h = self.camera.width, self.camera.height
+        top = h * rng.uniform(0.94, 0.985)  # bonnet edge at the image centre
+        droop = h * rng.uniform(0.01, 0.05)  # how far it falls toward the image corners
+        xs = np.linspace(-1.0, w, 48)
+        ys = top + droop * ((xs - w / 2) / (w / 2)) ** 2
+        contour = np.concatenate([np.stack([xs, ys], 1), [[w, h + 1.0], [-1.0, h + 1.0]]])
+        grey = float(rng.uniform(15, 80))
+        colour = tuple(int(grey * g) for g in rng.uniform(0.85, 1.15, 3))
+        items = [Projected('poly', [contour], colour, OBJECT, 0.0, 0.0,
+                           (-1.0, float(ys.min()), float(w), float(h + 1)), None, HOOD_OWNER)]
+        if rng.random() < 0.5:  # a round badge standing on the bonnet: ring and three spokes
+            r = h * rng.uniform(0.03, 0.05)
+            cx = w / 2 + rng.uniform(-0.05, 0.05) * w
+            cy = top - r * 0.9
+            t = np.linspace(0.0, 2 * np.pi, 64, endpoint=False)
+            ring = np.stack([cx + r * np.cos(t), cy + r * np.sin(t)], 1)
+            inner = np.stack([cx + 0.85 * r * np.cos(t), cy + 0.85 * r * np.sin(t)], 1)
+            metal = tuple(int(v) for v in np.full(3, rng.uniform(120, 210)))
+            box = (cx - r, cy - r, cx + r, cy + r)
+            items.append(Projected('poly', [ring, inner], metal, OBJECT, 0.0, 0.0, box, None,
+                                   HOOD_OWNER))
+            for a in (-np.pi / 2, np.pi / 6, 5 * np.pi / 6):
+                tip = [cx + 0.85 * r * np.cos(a), cy + 0.85 * r * np.sin(a)]
+                side = [[cx + 0.15 * r * np.cos(a + s_), cy + 0.15 * r * np.sin(a + s_)]
+                        for s_ in (np.pi / 2, -np.pi / 2)]
+                items.append(Projected('poly', [np.array([tip, side[0], [cx, cy], side[1]])],
+                                       metal, OBJECT, 0.0, 0.0, box, None, HOOD_OWNER))
+        return items
 
     # ------------------------------------------------------------ background
 
@@ -388,8 +427,14 @@ class SequenceRenderer:
                     pr.depth = group_depth[pr.group]
             projected.sort(key=lambda pr: (-pr.depth, pr.order))
             order.extend(projected)
+        order.extend(self.hood)  # the ego's bonnet hides the bottom of the view
+        haze = self.haze_color
         for pr in order:
             if bbox_intersects(pr.bbox, (0, 0, w, h)):
+                if pr.owner != HOOD_OWNER:
+                    # Atmospheric perspective: far things fade toward the haze colour.
+                    f = 1.0 - math.exp(-pr.depth / self.fog_distance)
+                    pr.color = tuple(int(c * (1 - f) + hc * f) for c, hc in zip(pr.color, haze))
                 rasterize(image, pr)
 
         truth_wheels = self._wheel_truth(order, cyc_wheels)
@@ -501,6 +546,9 @@ class SequenceRenderer:
         eff = self.effects
         h, w = image.shape[:2]
         img = np.stack([cv2.LUT(image[:, :, c], self.luts[c]) for c in range(3)], axis=2)
+        if eff.saturation < 0.98:
+            grey = cv2.cvtColor(cv2.cvtColor(img, cv2.COLOR_BGR2GRAY), cv2.COLOR_GRAY2BGR)
+            img = cv2.addWeighted(img, eff.saturation, grey, 1.0 - eff.saturation, 0.0)
         if eff.blur_length >= 1.0:
             n = int(math.ceil(eff.blur_length)) | 1
             k = np.zeros((n, n), np.float32)

@@ -336,6 +336,17 @@ def build_static_scene(rng: np.random.Generator, scene: SceneSpec, lighting: Lig
                                            road.curvature)
                     out.objects.append(StaticObject(prims, np.array([cx[0], cy[0]]), 'building'))
             s += length + rng.uniform(0, 8)
+    # Avenues: rows of tall trees along both sidewalks (as on many TDCB streets).
+    if rng.random() < 0.45 * density:
+        spacing = rng.uniform(6.0, 12.0)
+        for side in (-1, 1):
+            kerb = kerb_r if side < 0 else kerb_l
+            d_row = kerb + side * rng.uniform(0.6, max(road.sidewalk_width - 0.4, 0.7))
+            for s_c in np.arange(s0 + rng.uniform(0, spacing), s1, spacing):
+                s_t = s_c + rng.uniform(-0.8, 0.8)
+                if _far_from_paths(s_t, d_row, 1.2, path_sd):
+                    out.objects.append(_street_item(rng, 'tall_tree', s_t, d_row, side, road,
+                                                    light))
     # Trees, poles with round signs, bollards on the sidewalks and verges.
     n_items = int(rng.integers(8, 24) * density * (s1 - s0) / 150.0)
     for _ in range(n_items):
@@ -392,7 +403,18 @@ def _street_item(rng: np.random.Generator, kind: str, s_c: float, d_c: float, si
     base = np.array([x[0], y[0], 0.0])
     yaw = float(road_heading(np.array([s_c]), road.curvature)[0])
     prims: list[Primitive] = []
-    if kind == 'tree':
+    if kind == 'tall_tree':
+        h = rng.uniform(5.0, 9.0)
+        prims.append(Primitive('tube', [np.stack([base, base + [0, 0, h]])],
+                               light(np.array([45, 60, 75]) * rng.uniform(0.7, 1.3)), OBJECT,
+                               radius=rng.uniform(0.12, 0.28)))
+        green = np.array([50, 100, 70]) + rng.uniform(-30, 30, 3)
+        for _k in range(int(rng.integers(3, 7))):
+            off = rng.normal(0, 1.0, 3) * [1, 1, 0.6]
+            prims.append(Primitive('sphere', [(base + [0, 0, h] + off).reshape(1, 3)],
+                                   light(green * rng.uniform(0.7, 1.2)), OBJECT,
+                                   radius=rng.uniform(1.2, 2.6)))
+    elif kind == 'tree':
         h = rng.uniform(2.5, 4.5)
         prims.append(Primitive('tube', [np.stack([base, base + [0, 0, h]])],
                                light((40, 60, 90)), OBJECT, radius=rng.uniform(0.08, 0.2)))
