@@ -149,3 +149,24 @@ def test_ctrl_c_leaves_only_complete_files(tmp_path: Path, monkeypatch) -> None:
 def test_bad_arguments_give_clear_errors(tmp_path: Path, capsys, extra, message) -> None:
     assert main(['synth', '--out', str(tmp_path), *extra]) == 2
     assert message in capsys.readouterr().err
+
+
+def test_real_photo_backgrounds_are_used_not_copied(tmp_path: Path, shared_data: Path) -> None:
+    out = tmp_path / 'out'
+    assert main(['synth', '--out', str(out), '--scenario', 'same_direction', '--seed', '4',
+                 '--frames', '2', '--width', '256', '--height', '128', '--backgrounds',
+                 str(shared_data / 'backgrounds')]) == 0
+    written = sorted(p.name for p in out.rglob('*') if p.is_file())
+    assert not [n for n in written if n.endswith('.jpg')]
+    truth = read_ground_truth(ground_truth_path(out, 'train', 'synth-same_direction-s4'))
+    assert len(truth.frames) == 2
+    # The backdrop is the photo: its sky rows carry the photo's texture, not the procedural sky.
+    from cyclist_state_ros.data.synth.render import SequenceRenderer, load_backgrounds
+    from cyclist_state_ros.data.synth.scenarios import sample_scene
+    cam = tdcb_default_camera(256, 128)
+    scene = sample_scene('same_direction', 4, 2, 10.0, cam)
+    photos = load_backgrounds(shared_data / 'backgrounds')
+    with_photo = SequenceRenderer(scene, cam, 4, photos)
+    assert with_photo.photo is not None and with_photo.photo.shape == (128, 256, 3)
+    background = with_photo._background(0.0, 0.0, 0.0, 0.0)
+    assert np.array_equal(background, with_photo.photo)

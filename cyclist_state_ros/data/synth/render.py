@@ -8,8 +8,8 @@ white balance, gamma, motion blur, defocus, vignetting, sensor noise, JPEG artef
 Ground truth from the same geometry:
 - each wheel's ellipse is CameraModel.project_circle of the tyre's outer 3D circle, exactly;
 - visible_fraction is the fraction (by image arc length) of that outer contour inside the image and
-  not covered by anything drawn later: other cyclists, static objects, and the tyre or rim of the
-  same bicycle's other wheel. The cyclist's own frame, spokes and rider do not count as occluders:
+  not covered by anything drawn later: other cyclists, static objects, moving cars, the ego's
+  bonnet, and the tyre or rim of the same bicycle's other wheel. The cyclist's own frame, spokes and rider do not count as occluders:
   they are thin or in front of a small part only, and a wheel fitter must look past them;
 - a cyclist box is the extent of everything drawn for it (bicycle and rider), clipped to the image
   (out_of_image when clipping cut it); occluded>10/40/80 from the fraction of its in-image
