@@ -68,6 +68,8 @@
       p_warning: 0.55                # ... and probability >= this [0, 1]
       ttc_caution_s: 3.0             # CAUTION when TTC <= this ... [0, 10]
       p_caution: 0.15                # ... and probability >= this [0, 1]
+      min_updates_for_warning: 6     # updates a track needs before it may go past CAUTION [1, 50]
+      max_velocity_sigma_for_warning: 1.0  # a track with a larger velocity std may not go past CAUTION (m/s) [0.1, 20]
       raise_frames: 2                # frames in a row a higher level must hold [1, 20]
       hold_s: 0.5                    # a shown level lasts at least this long (s) [0, 5]
       p_hysteresis: 0.1              # probability slack that keeps a shown level [0, 0.5]

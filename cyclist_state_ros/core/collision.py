@@ -38,6 +38,8 @@ class CollisionParams:
     p_warning: float = 0.55           # 0-1.
     ttc_caution_s: float = 3.0        # CAUTION (<= horizon). 0-10.
     p_caution: float = 0.15           # 0-1.
+    min_updates_for_warning: int = 6  # a track needs this many updates to go past CAUTION. 1-50.
+    max_velocity_sigma_for_warning: float = 1.0  # ... and a velocity std below this, m/s. 0.1-20.
     raise_frames: int = 2             # frames in a row a higher level must hold to show. 1-20.
     hold_s: float = 0.5               # a shown level lasts at least this long, s. 0-5.
     p_hysteresis: float = 0.1         # a shown level stays while p >= threshold - this. 0-0.5.
@@ -204,10 +206,12 @@ class WarningHysteresis:
         self.params = params
         self.states: dict[str, _LevelState] = {}
 
-    def update(self, cyclist_id: str, time: float, probability: float, ttc: float) -> int:
+    def update(self, cyclist_id: str, time: float, probability: float, ttc: float,
+               max_level: int = LEVEL_CRITICAL) -> int:
+        """The level to show; max_level caps the raw level (a track too young to warn)."""
         p = self.params
         st = self.states.setdefault(cyclist_id, _LevelState())
-        raw = raw_level(probability, ttc, p)
+        raw = min(raw_level(probability, ttc, p), max_level)
         if raw > st.shown:
             st.pending_count += 1
             st.pending = raw if st.pending_count == 1 else min(st.pending, raw)
@@ -247,8 +251,16 @@ class CollisionPredictor:
         out = []
         for track in tracks:
             pred = assess(track, self.ego, ego_speed, ego_yaw_rate, self.params, self.rng)
+            # A new track's velocity is still mostly its prior (a standing start), and a very
+            # uncertain velocity makes any probability a guess: such a track may show CAUTION
+            # but not WARNING.
+            _, cov = track.filter.mean_cov()
+            velocity_sigma = math.sqrt(max(float(np.linalg.eigvalsh(cov[2:, 2:])[-1]), 0.0))
+            unsure = (track.updates < self.params.min_updates_for_warning
+                      or velocity_sigma > self.params.max_velocity_sigma_for_warning)
+            cap = LEVEL_CAUTION if unsure else LEVEL_CRITICAL
             level = self.hysteresis.update(track.id, time, pred.probability,
-                                           pred.time_to_collision)
+                                           pred.time_to_collision, cap)
             out.append(CollisionWarning(cyclist_id=track.id, level=level,
                                         probability=pred.probability,
                                         time_to_collision=pred.time_to_collision,
