@@ -354,20 +354,33 @@ class WheelDetector:
 
     @staticmethod
     def _merge(parts: list[tuple[int, RawDetections]]) -> RawDetections:
-        """Union of the passes; where boxes of different passes overlap (IoU > 0.5) keep the best."""
+        """Union of the passes, best score first, dropping
+        - a box of another pass overlapping a kept one (IoU > 0.5): the same wheel seen twice;
+        - a box of the same pass overlapping a kept one (IoU > 0.7): a doubled peak;
+        - a box mostly inside a kept box at most half its area: the hub or rim of that wheel
+          (the two wheels of one bicycle never nest like that, even seen from the front).
+        """
         if not parts:
             return RawDetections.empty()
         all_dets = RawDetections.concat([p for _, p in parts])
         source = np.concatenate([np.full(len(p.scores), k) for k, p in parts])
         order = np.argsort(-all_dets.scores, kind='stable')
-        iou = box_iou(all_dets.boxes, all_dets.boxes)
+        boxes = all_dets.boxes
+        iou = box_iou(boxes, boxes)
+        area = np.maximum((boxes[:, 2] - boxes[:, 0]) * (boxes[:, 3] - boxes[:, 1]), 1e-9)
+        ix = np.clip(np.minimum(boxes[:, None, 2], boxes[None, :, 2])
+                     - np.maximum(boxes[:, None, 0], boxes[None, :, 0]), 0, None)
+        iy = np.clip(np.minimum(boxes[:, None, 3], boxes[None, :, 3])
+                     - np.maximum(boxes[:, None, 1], boxes[None, :, 1]), 0, None)
+        inside = ix * iy / area[None, :]  # [i, j]: fraction of box j inside box i
         keep = np.ones(len(order), dtype=bool)
         for rank, i in enumerate(order):
             if not keep[i]:
                 continue
             later = order[rank + 1:]
-            clash = (source[later] != source[i]) & (iou[i, later] > 0.5)
-            keep[later[clash]] = False
+            limit = np.where(source[later] != source[i], 0.5, 0.7)
+            nested = (inside[i, later] > 0.7) & (area[later] <= 0.5 * area[i])
+            keep[later[(iou[i, later] > limit) | nested]] = False
         return all_dets.select(keep)
 
     def describe(self) -> dict:

@@ -22,7 +22,6 @@ import cv2
 import numpy as np
 
 from cyclist_state_ros.core.ellipse import ellipse_bounding_box
-from cyclist_state_ros.core.types import WHEEL_UNKNOWN
 from cyclist_state_ros.core.wheel_detector import resize_for_model
 from cyclist_state_ros.data.groundtruth import read_ground_truth
 from cyclist_state_ros.training.wheel_targets import CropLabels
@@ -322,7 +321,3 @@ class CropSampler:
         keep = touching
         return CropLabels(boxes=boxes[keep], wheel=item.wheel[keep].astype(int),
                           group_centers=centers[keep], ignore=~positive[keep])
-
-
-def labels_count_known_front(images: list[LabelledImage]) -> int:
-    return int(sum(np.count_nonzero(im.wheel != WHEEL_UNKNOWN) for im in images))
