@@ -184,3 +184,9 @@ def test_evaluate_collision_with_the_renderers_own_truth(tmp_path):
     data = json.loads(out.read_text())
     assert data['run']['render_truth'] is True and data['sequences'] == 1
     assert data['false_alarm_rate'] == 0.0
+
+
+def test_a_capped_track_shows_at_most_caution():
+    h = WarningHysteresis(CollisionParams(raise_frames=1))
+    assert h.update('young', 0.0, 1.0, 0.5, max_level=LEVEL_CAUTION) == LEVEL_CAUTION
+    assert h.update('young', 0.1, 1.0, 0.5) == LEVEL_CRITICAL  # cap lifted: raised at once
