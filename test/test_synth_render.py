@@ -28,16 +28,20 @@ def _edge_points(image: np.ndarray) -> np.ndarray:
     return np.argwhere(edges > 0)[:, ::-1].astype(float)
 
 
-@pytest.mark.parametrize('x, y, heading, steer', [
-    (9.0, 1.5, 1.3, 0.0), (14.0, -3.0, -0.4, 0.3), (7.0, 0.5, 2.9, -0.25), (11.0, 2.0, 0.1, 0.2)])
-def test_tyre_alone_edges_lie_on_the_ground_truth_ellipse(x, y, heading, steer) -> None:
+@pytest.mark.parametrize('x, y, heading, steer, lean', [
+    (9.0, 1.5, 1.3, 0.0, 0.0), (14.0, -3.0, -0.4, 0.3, 0.0), (7.0, 0.5, 2.9, -0.25, 0.0),
+    (11.0, 2.0, 0.1, 0.2, 0.0), (8.0, -1.0, 1.7, 0.15, 0.3), (10.0, 1.0, -1.4, -0.1, -0.25)])
+def test_tyre_alone_edges_lie_on_the_ground_truth_ellipse(x, y, heading, steer, lean) -> None:
     bike = sample_bicycle(np.random.default_rng(1))
     pose = BicyclePose(rear_x=x, rear_y=y, heading=heading, steer=steer, wheel_angle=0.4,
-                       crank_angle=1.0)
+                       crank_angle=1.0, lean=lean)
     depth = math.hypot(x - CAM.x, y - CAM.y)
     n = circle_n_for(CAM.fx * bike.wheel_diameter / 2 / depth)
     prims, wheels = bicycle_primitives(bike, pose, 0, 1.0, n)
     for wheel in wheels:
+        # Leaning or not, each wheel stands on the road at its contact point.
+        lowest = wheel.contour[:, 2].min()
+        assert abs(lowest) < 1e-3
         tyre = next(p for p in prims if p.part == TYRE and p.wheel_key == wheel.key)
         image = np.full((CAM.height, CAM.width, 3), 180, np.uint8)
         rasterize(image, project_primitive(CAM, tyre))

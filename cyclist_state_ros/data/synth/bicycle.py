@@ -26,6 +26,7 @@ class BicyclePose:
     steer: float  # front wheel yaw relative to the frame
     wheel_angle: float  # rad the wheels have turned
     crank_angle: float
+    lean: float = 0.0  # rad, roll about the line through the contact points (+ leans left)
 
 
 @dataclass
@@ -70,7 +71,11 @@ def bicycle_primitives(spec: BicycleSpec, pose: BicyclePose, index: int, light: 
     L = spec.wheelbase
     s = spec.rider_scale
     c, sn = math.cos(pose.heading), math.sin(pose.heading)
-    rot = np.array([[c, -sn, 0.0], [sn, c, 0.0], [0.0, 0.0, 1.0]])
+    cl, sl = math.cos(pose.lean), math.sin(pose.lean)
+    # Heading, then the lean: a roll about the local x axis (through both contact points, so
+    # they stay on the road and the wheels stay exact circles through them).
+    roll = np.array([[1.0, 0.0, 0.0], [0.0, cl, -sl], [0.0, sl, cl]])
+    rot = np.array([[c, -sn, 0.0], [sn, c, 0.0], [0.0, 0.0, 1.0]]) @ roll.T
     origin = np.array([pose.rear_x, pose.rear_y, 0.0])
 
     def world(p: np.ndarray) -> np.ndarray:
@@ -100,10 +105,10 @@ def bicycle_primitives(spec: BicycleSpec, pose: BicyclePose, index: int, light: 
     rim_col = _shade(spec.rim_color, light)
     for wi, (hub, yaw) in enumerate(((rear_hub, 0.0), (front_hub, pose.steer))):
         e1_local = np.array([math.cos(yaw), math.sin(yaw), 0.0])
-        e2 = np.array([0.0, 0.0, 1.0])
         n_local = np.array([-math.sin(yaw), math.cos(yaw), 0.0])
         center = world(hub)
         e1 = rot @ e1_local
+        e2 = rot @ np.array([0.0, 0.0, 1.0])
         normal = rot @ n_local
         outer = circle_points(center, e1, e2, R, circle_points_n)
         inner = circle_points(center, e1, e2, R - spec.tyre_height, circle_points_n)

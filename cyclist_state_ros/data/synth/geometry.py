@@ -190,7 +190,10 @@ class CyclistMotion:
         # Kinematic bicycle: the front wheel points along the path at the front contact.
         _, _, front_tangent = self.path.at(u + self.wheelbase / 2.0)
         steer = np.angle(np.exp(1j * (front_tangent - heading)))
+        # Steady-turn lean of a bicycle: tan(lean) = v^2 kappa / g (+ leans left).
+        lean = np.clip(np.arctan(speed ** 2 * self.path.curvature_at(u) / 9.81), -0.5, 0.5)
         return {'x': mid[..., 0], 'y': mid[..., 1], 'heading': heading, 'steer': steer,
+                'lean': lean,
                 'speed': speed, 'vx': vel[..., 0], 'vy': vel[..., 1],
                 'distance': u}
 

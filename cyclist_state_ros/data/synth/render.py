@@ -292,6 +292,7 @@ class SequenceRenderer:
             wheel_angle = st['distance'] / R
             pose = BicyclePose(rear_x=float(rear_b[0]), rear_y=float(rear_b[1]),
                                heading=st['heading'] - eyaw, steer=st['steer'],
+                               lean=st['lean'],
                                wheel_angle=-wheel_angle,
                                crank_angle=(cyc.bike.crank_phase
                                             - wheel_angle * cyc.bike.gear_ratio))
