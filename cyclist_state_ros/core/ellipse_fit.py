@@ -58,6 +58,10 @@ BOX_PRIOR_FLOOR = 0.25
 # A concentric larger ellipse (tyre outside the rim) wins with this fraction of the best support:
 # the tyre's outer edge is often weaker (dark rubber on dark road) than the tyre/rim edge.
 OUTER_MIN_RELATIVE_SUPPORT = 0.65
+# Outward tyre search: least rise (gray levels / px) that counts as the tyre's outer edge on a ray,
+# and the least fraction of rays that must find it on one ellipse.
+OUTER_MIN_RISE = 2.0
+OUTER_MIN_RAYS = 0.4
 
 
 @dataclass
@@ -697,8 +701,8 @@ def _outer_tyre_search(row: np.ndarray, e: _Edges, n_rays: int = 72
     of its outward normals, the outer edge is the strongest rise of intensity 1.5 px to 0.4 a px
     out (dark rubber -> background), found on the smoothed image, where Canny often misses it
     (dark tyre on dark road). The ray hits are fitted (direct least squares, one trimming pass);
-    the fit counts if it is concentric with the rim, 3-45 % larger, with >= 55 % of the rays
-    within 1.5 px of it. Returns (geometry, support = that ray fraction x visible, RMS residual).
+    the fit counts if it is concentric with the rim, 3-45 % larger, with >= OUTER_MIN_RAYS of the
+    rays within 1.5 px of it (where the road behind is darker than the tyre there is no rise). Returns (geometry, support = that ray fraction x visible, RMS residual).
     """
     cx, cy, a, b, ang = (float(v) for v in row)
     h, w = e.smooth.shape
@@ -730,8 +734,8 @@ def _outer_tyre_search(row: np.ndarray, e: _Edges, n_rays: int = 72
     rise = np.where(search[None], slope, -np.inf)
     k = np.argmax(rise, axis=1)
     peak = rise[np.arange(n_rays), k]
-    strong = visible_rays & (peak >= np.maximum(4.0, 0.25 * np.abs(at_rim)))
-    if strong.mean() < 0.55:
+    strong = visible_rays & (peak >= np.maximum(OUTER_MIN_RISE, 0.25 * np.abs(at_rim)))
+    if strong.mean() < OUTER_MIN_RAYS:
         return None
     dist = mid[k]
     qx, qy = px + dist * nx, py + dist * ny
@@ -758,7 +762,7 @@ def _outer_tyre_search(row: np.ndarray, e: _Edges, n_rays: int = 72
     d_angle = abs((oang - ang + math.pi / 2) % math.pi - math.pi / 2)
     if (math.hypot(ocx - cx, ocy - cy) > 0.1 * b + 1.0 or not 1.03 * a <= oa <= 1.45 * a
             or abs(ob / oa - b / a) > 0.1 or (d_angle > 0.15 and b / a < 0.9)
-            or hits.mean() < 0.55):
+            or hits.mean() < OUTER_MIN_RAYS):
         return None
     rms = float(np.sqrt(np.mean(_point_distances(geo, all_pts[hits]) ** 2)))
     return geo, float(hits.mean()), rms
