@@ -149,3 +149,19 @@ def test_boxes_cover_the_cyclist_and_flag_the_border() -> None:
                         <= x1 + 1
             seen_out |= box.out_of_image
     assert seen_out  # the colliding cyclist ends up against the image border
+
+
+def test_wheel_circles_without_rendering_match_the_rendered_truth() -> None:
+    from cyclist_state_ros.data.synth.render import cyclist_wheel_circles
+    scene = sample_scene('turn_across', 4, 40, 10.0, CAM)
+    renderer = SequenceRenderer(scene, CAM, 4)
+    compared = 0
+    for i in range(0, 40, 4):
+        frame = renderer.render(i)
+        circles = cyclist_wheel_circles(scene, 0, i / 10.0)
+        for wt in frame.truth.wheels:
+            c = circles[0 if wt.wheel == 2 else 1]
+            e = CAM.project_circle(c.center, c.normal, c.radius)
+            assert e == wt.ellipse
+            compared += 1
+    assert compared >= 10

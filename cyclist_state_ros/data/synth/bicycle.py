@@ -37,6 +37,8 @@ class WheelCircle:
     radius: float  # tyre outer radius
     # Outer-contour points of the tyre (base_link), the ones drawn, for visibility counting.
     contour: np.ndarray
+    e1: np.ndarray | None = None  # in-plane axes: e1 horizontal along the wheel, e2 "up"
+    e2: np.ndarray | None = None
 
 
 def _shade(color: tuple[int, int, int], factor: float) -> tuple[int, int, int]:
@@ -59,6 +61,35 @@ def _two_link_knee(hip: np.ndarray, foot: np.ndarray, thigh: float, shin: float)
     return knee
 
 
+def _frame_rotation(pose: BicyclePose) -> np.ndarray:
+    """Local bicycle frame -> base_link: the heading, then the lean (a roll about the local x
+    axis, through both contact points, so they stay on the road)."""
+    c, sn = math.cos(pose.heading), math.sin(pose.heading)
+    cl, sl = math.cos(pose.lean), math.sin(pose.lean)
+    roll = np.array([[1.0, 0.0, 0.0], [0.0, cl, -sl], [0.0, sl, cl]])
+    return np.array([[c, -sn, 0.0], [sn, c, 0.0], [0.0, 0.0, 1.0]]) @ roll.T
+
+
+def wheel_circles(spec: BicycleSpec, pose: BicyclePose, index: int = 0,
+                  contour_points: int = 64) -> list[WheelCircle]:
+    """The exact 3D tyre circles (rear, front) of a bicycle in this pose, base_link.
+
+    Their images are the ground-truth ellipses: CameraModel.project_circle(center, normal, radius).
+    """
+    R = spec.wheel_diameter / 2
+    rot = _frame_rotation(pose)
+    origin = np.array([pose.rear_x, pose.rear_y, 0.0])
+    out = []
+    for wi, (hub_x, yaw) in enumerate(((0.0, 0.0), (spec.wheelbase, pose.steer))):
+        center = rot @ np.array([hub_x, 0.0, R]) + origin
+        e1 = rot @ np.array([math.cos(yaw), math.sin(yaw), 0.0])
+        e2 = rot @ np.array([0.0, 0.0, 1.0])
+        normal = rot @ np.array([-math.sin(yaw), math.cos(yaw), 0.0])
+        out.append(WheelCircle((index, wi), center, normal, R,
+                               circle_points(center, e1, e2, R, contour_points), e1, e2))
+    return out
+
+
 def bicycle_primitives(spec: BicycleSpec, pose: BicyclePose, index: int, light: float,
                        circle_points_n: int, spoke_alpha: float = 1.0
                        ) -> tuple[list[Primitive], list[WheelCircle]]:
@@ -70,12 +101,7 @@ def bicycle_primitives(spec: BicycleSpec, pose: BicyclePose, index: int, light: 
     R = spec.wheel_diameter / 2
     L = spec.wheelbase
     s = spec.rider_scale
-    c, sn = math.cos(pose.heading), math.sin(pose.heading)
-    cl, sl = math.cos(pose.lean), math.sin(pose.lean)
-    # Heading, then the lean: a roll about the local x axis (through both contact points, so
-    # they stay on the road and the wheels stay exact circles through them).
-    roll = np.array([[1.0, 0.0, 0.0], [0.0, cl, -sl], [0.0, sl, cl]])
-    rot = np.array([[c, -sn, 0.0], [sn, c, 0.0], [0.0, 0.0, 1.0]]) @ roll.T
+    rot = _frame_rotation(pose)
     origin = np.array([pose.rear_x, pose.rear_y, 0.0])
 
     def world(p: np.ndarray) -> np.ndarray:
@@ -103,19 +129,14 @@ def bicycle_primitives(spec: BicycleSpec, pose: BicyclePose, index: int, light: 
     # Wheels: tyre ring, rim ring, spokes, hub. Rear: plane x-z; front: rotated by steering.
     tyre_col = _shade(spec.tyre_color, light)
     rim_col = _shade(spec.rim_color, light)
-    for wi, (hub, yaw) in enumerate(((rear_hub, 0.0), (front_hub, pose.steer))):
-        e1_local = np.array([math.cos(yaw), math.sin(yaw), 0.0])
-        n_local = np.array([-math.sin(yaw), math.cos(yaw), 0.0])
-        center = world(hub)
-        e1 = rot @ e1_local
-        e2 = rot @ np.array([0.0, 0.0, 1.0])
-        normal = rot @ n_local
-        outer = circle_points(center, e1, e2, R, circle_points_n)
+    for wi, wheel in enumerate(wheel_circles(spec, pose, index, circle_points_n)):
+        center, e1, e2 = wheel.center, wheel.e1, wheel.e2
+        outer = wheel.contour
         inner = circle_points(center, e1, e2, R - spec.tyre_height, circle_points_n)
         rim_in = circle_points(center, e1, e2, R - spec.tyre_height - spec.rim_depth,
                                circle_points_n)
-        key = (index, wi)
-        wheels.append(WheelCircle(key, center, normal, R, outer))
+        key = wheel.key
+        wheels.append(wheel)
         if spec.spokes and spoke_alpha > 0.05:
             spoke_col = tuple(int(a * spoke_alpha + b * (1 - spoke_alpha)) for a, b in
                               zip(_shade((175, 175, 175), light), _shade((95, 95, 95), light)))

@@ -5,12 +5,14 @@ cast shadows, then static objects and cyclists sorted far to near (painter's alg
 object its primitives far to near, the parts of a wheel together), then camera effects (exposure,
 white balance, gamma, motion blur, defocus, vignetting, sensor noise, JPEG artefacts).
 
-Ground truth from the same geometry:
+Ground truth from the same geometry (cyclist_wheel_circles gives the 3D wheel circles without
+rendering):
 - each wheel's ellipse is CameraModel.project_circle of the tyre's outer 3D circle, exactly;
 - visible_fraction is the fraction (by image arc length) of that outer contour inside the image and
   not covered by anything drawn later: other cyclists, static objects, moving cars, the ego's
-  bonnet, and the tyre or rim of the same bicycle's other wheel. The cyclist's own frame, spokes and rider do not count as occluders:
-  they are thin or in front of a small part only, and a wheel fitter must look past them;
+  bonnet, and the tyre or rim of the same bicycle's other wheel. The cyclist's own frame, spokes
+  and rider do not count as occluders: they are thin or in front of a small part only, and a
+  wheel fitter must look past them;
 - a cyclist box is the extent of everything drawn for it (bicycle and rider), clipped to the image
   (out_of_image when clipping cut it); occluded>10/40/80 from the fraction of its in-image
   silhouette covered by later-drawn other objects.
@@ -29,12 +31,13 @@ from cyclist_state_ros.core.camera import CameraModel
 from cyclist_state_ros.core.ellipse import ellipse_bounding_box
 from cyclist_state_ros.core.types import Ellipse, WHEEL_FRONT, WHEEL_REAR
 from cyclist_state_ros.data.groundtruth import CyclistTruth, EgoTruth, FrameTruth, WheelTruth
-from cyclist_state_ros.data.synth.bicycle import BicyclePose, bicycle_primitives, circle_n_for
+from cyclist_state_ros.data.synth.bicycle import (BicyclePose, WheelCircle, bicycle_primitives,
+                                                  circle_n_for, wheel_circles)
 from cyclist_state_ros.data.synth.geometry import world_to_base, world_to_road
 from cyclist_state_ros.data.synth.primitives import (NEAR, OBJECT, RIM, TYRE, Primitive,
                                                      Projected, bbox_intersects,
                                                      project_primitive, rasterize)
-from cyclist_state_ros.data.synth.scenarios import SceneSpec
+from cyclist_state_ros.data.synth.scenarios import CyclistSpec, SceneSpec
 from cyclist_state_ros.data.synth.scene import (Lighting, build_road_texture, build_sky_panorama,
                                                 build_static_scene, car_primitives,
                                                 sample_lighting, sample_traffic)
@@ -93,6 +96,31 @@ def load_backgrounds(folder: Path) -> list[Path]:
     if not files:
         raise ValueError(f'{folder}: no background images ({", ".join(IMAGE_SUFFIXES)})')
     return files
+
+
+def bicycle_pose(cyclist: CyclistSpec, t: float, ego_x: float, ego_y: float, ego_yaw: float
+                 ) -> tuple[BicyclePose, dict[str, float]]:
+    """The bicycle's pose in base_link of the ego pose at time t, and its world state."""
+    st = cyclist.motion.state(np.array([t]))
+    st = {key: float(v[0]) for key, v in st.items()}
+    rear, _front = cyclist.motion.contacts(np.array([t]))
+    rear_b = world_to_base(rear, ego_x, ego_y, ego_yaw)[0]
+    wheel_angle = st['distance'] / (cyclist.bike.wheel_diameter / 2)
+    pose = BicyclePose(rear_x=float(rear_b[0]), rear_y=float(rear_b[1]),
+                       heading=st['heading'] - ego_yaw, steer=st['steer'], lean=st['lean'],
+                       wheel_angle=-wheel_angle,
+                       crank_angle=(cyclist.bike.crank_phase
+                                    - wheel_angle * cyclist.bike.gear_ratio))
+    return pose, st
+
+
+def cyclist_wheel_circles(scene: SceneSpec, index: int, t: float) -> list[WheelCircle]:
+    """Exact 3D tyre circles (rear, front; base_link of the ego at time t) of one cyclist: the
+    geometry the renderer draws, without rendering. Ellipse = camera.project_circle(center,
+    normal, radius); visibility (occlusion) needs the renderer."""
+    ex, ey, eyaw = (float(v[0]) for v in scene.ego_motion.pose(np.array([t])))
+    pose, _ = bicycle_pose(scene.cyclists[index], t, ex, ey, eyaw)
+    return wheel_circles(scene.cyclists[index].bike, pose, index)
 
 
 @functools.lru_cache(maxsize=4)
@@ -281,21 +309,11 @@ class SequenceRenderer:
         prims_all, wheels_all, states = [], [], []
         light = self.lighting.ambient + (1 - self.lighting.ambient) * 0.6
         for k, cyc in enumerate(self.scene.cyclists):
-            st = cyc.motion.state(np.array([t]))
-            st = {key: float(v[0]) for key, v in st.items()}
-            rear, _front = cyc.motion.contacts(np.array([t]))
-            rear_b = world_to_base(rear, ex, ey, eyaw)[0]
+            pose, st = bicycle_pose(cyc, t, ex, ey, eyaw)
             mid_b = world_to_base(np.array([[st['x'], st['y']]]), ex, ey, eyaw)[0]
             R = cyc.bike.wheel_diameter / 2
             depth = max(float(np.hypot(mid_b[0] - cam.x, mid_b[1] - cam.y)), 0.5)
             n = circle_n_for(cam.fx * R / depth)
-            wheel_angle = st['distance'] / R
-            pose = BicyclePose(rear_x=float(rear_b[0]), rear_y=float(rear_b[1]),
-                               heading=st['heading'] - eyaw, steer=st['steer'],
-                               lean=st['lean'],
-                               wheel_angle=-wheel_angle,
-                               crank_angle=(cyc.bike.crank_phase
-                                            - wheel_angle * cyc.bike.gear_ratio))
             spoke_px = 2.0 * cam.fx * 0.0012 / depth
             spoke_alpha = float(np.clip(spoke_px * 2.5, 0.25, 1.0)) if cam.fx * R / depth > 8 \
                 else 0.0
