@@ -54,6 +54,13 @@ def wait_for_graph(checks: list[tuple[str, Callable[[], bool]]], graph: 'NodeGra
     return pending
 
 
+def _die_with_parent() -> None:
+    """In the child before exec: get SIGTERM when the launching process dies, even by SIGKILL."""
+    import ctypes
+    pr_set_pdeathsig = 1
+    ctypes.CDLL('libc.so.6', use_errno=True).prctl(pr_set_pdeathsig, signal.SIGTERM)
+
+
 def spin_in_background(executor, stop: threading.Event) -> threading.Thread:
     """Spin an executor on a daemon thread until stop is set."""
     def spin() -> None:
@@ -116,8 +123,11 @@ class NodeGraph:
         cmd += self.node_args.get(name, [])
         log_path = self.log_dir / f'{name}.log'
         log = open(log_path, 'ab')
+        # Own session: a terminal's Ctrl-C reaches only the launcher, which stops the nodes in
+        # order; and no orphans if the launcher is killed.
         proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT,
-                                env=env or graph_environment(), start_new_session=True)
+                                env=env or graph_environment(), start_new_session=True,
+                                preexec_fn=_die_with_parent)
         log.close()
         self.nodes[name] = NodeProcess(name, proc, log_path)
         return self.nodes[name]

@@ -15,24 +15,15 @@ def run(args: argparse.Namespace) -> int:
     import time
 
     import rclpy
-    from rclpy.executors import ExternalShutdownException
 
+    from cyclist_state_ros.nodes.common import node_session
     from cyclist_state_ros.nodes.warning_echo import WarningEcho
 
     if args.duration < 0:
         raise ValueError(f'--duration must be >= 0, got {args.duration}')
-    rclpy.init(args=['--ros-args', '-p', f'warnings_topic:={args.topic}'])
-    node = None
-    try:
-        node = WarningEcho()
+    with node_session(WarningEcho, ['--ros-args', '-p', f'warnings_topic:={args.topic}']) as node:
         print(f'listening on {args.topic} (Ctrl-C to stop)', flush=True)
         end = time.monotonic() + args.duration if args.duration else float('inf')
         while rclpy.ok() and time.monotonic() < end:
             rclpy.spin_once(node, timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
     return 0

@@ -18,29 +18,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     import rclpy
-    from rclpy.executors import ExternalShutdownException
     from tqdm import tqdm
 
     from cyclist_state_ros.data.bag import BagReader
     from cyclist_state_ros.nodes.bag_player import BagPlayer, PlayOptions
+    from cyclist_state_ros.nodes.common import node_session
 
     options = PlayOptions(rate=args.rate, loop=args.loop, start_s=args.start,
                           topics=tuple(args.topics), wait_for=tuple(args.wait_for))
     bag = BagReader(args.bag)
     if bag.truncated:
         print(f'warning: {args.bag} was not closed cleanly; playing its complete messages')
-    rclpy.init()
-    player = None
-    try:
-        player = BagPlayer(bag, options)
+    with node_session(lambda: BagPlayer(bag, options)) as player:
         player.wait_for_subscribers(lambda t: rclpy.spin_once(player, timeout_sec=t))
         with tqdm(desc=f'play {args.bag.name}', unit='msg', disable=None) as bar:
-            player.play(should_stop=lambda: not rclpy.ok(), on_progress=lambda _t: bar.update(1))
+            player.play(should_stop=lambda: not rclpy.ok(),
+                        on_progress=lambda _t: bar.update(1))
         print(f'played {player.published} messages from {args.bag}')
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if player is not None:
-            player.destroy_node()
-        rclpy.try_shutdown()
     return 0

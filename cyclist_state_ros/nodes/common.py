@@ -4,8 +4,9 @@ QoS with incompatibility reports, diagnostics, and a clean main().
 from __future__ import annotations
 
 from collections import Counter, deque
+from contextlib import contextmanager
 import time
-from typing import Callable, Type
+from typing import Callable, Iterator, Type
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
@@ -204,17 +205,24 @@ class StageDiagnostics:
 
 # --- main -----------------------------------------------------------------------------------
 
-def run_node(node_cls: Type[Node], args: list[str] | None = None) -> int:
-    """rclpy.init, spin one node, shut down cleanly on Ctrl-C or external shutdown."""
+@contextmanager
+def node_session(make_node: Callable[[], Node], args: list[str] | None = None) -> Iterator[Node]:
+    """rclpy.init, one node, and a clean shutdown however the block ends (Ctrl-C included)."""
     rclpy.init(args=args)
     node = None
     try:
-        node = node_cls()
-        rclpy.spin(node)
+        node = make_node()
+        yield node
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+
+
+def run_node(node_cls: Type[Node], args: list[str] | None = None) -> int:
+    """main() of every node: spin until Ctrl-C or external shutdown."""
+    with node_session(node_cls, args) as node:
+        rclpy.spin(node)
     return 0

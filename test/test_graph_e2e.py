@@ -1,0 +1,112 @@
+"""The whole graph, separate processes over real DDS, replaying each sample bag in bags/.
+
+Collision bags must reach WARNING or above before the ground-truth contact; clear bags must never
+go above CAUTION. Bags play at half speed so two loaded cores keep up deterministically.
+"""
+import math
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from cyclist_state_ros import conversions
+from cyclist_state_ros.core.types import LEVEL_CAUTION, LEVEL_CRITICAL, LEVEL_WARNING
+from cyclist_state_ros.data.bag import BagReader
+
+ROOT = Path(__file__).resolve().parents[1]
+CLI = [sys.executable, '-m', 'cyclist_state_ros.cli']
+BAGS = sorted(p for p in (ROOT / 'bags').iterdir() if (p / 'metadata.yaml').is_file())
+
+
+def ground_truth_contact_ns(bag: Path) -> int | None:
+    """Stamp of the first true contact, from /ground_truth/collisions (stamp + true TTC)."""
+    contacts = []
+    for m in BagReader(bag).messages(['/ground_truth/collisions']):
+        msg = m.decode()
+        stamp = conversions.stamp_to_ns(msg.header.stamp)
+        contacts += [stamp + round(w.time_to_collision * 1e9) for w in msg.warnings
+                     if w.level == LEVEL_CRITICAL and math.isfinite(w.time_to_collision)]
+    return min(contacts) if contacts else None
+
+
+def recorded_levels(recording: Path) -> list[tuple[int, int]]:
+    out = []
+    for m in BagReader(recording).messages(['/cyclist/collision_warnings']):
+        msg = m.decode()
+        out.append((conversions.stamp_to_ns(msg.header.stamp), msg.max_level))
+    return sorted(out)
+
+
+def process_alive(pid: int) -> bool:
+    try:
+        state = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()[0]
+    except (FileNotFoundError, ProcessLookupError):
+        return False
+    return state not in ('Z', 'X')
+
+
+def test_sample_bags_exist():
+    names = {b.name for b in BAGS}
+    assert {'crossing_collision', 'crossing_clear', 'same_direction'} <= names
+    assert any(ground_truth_contact_ns(b) is not None for b in BAGS)
+
+
+@pytest.mark.parametrize('bag', BAGS, ids=[b.name for b in BAGS])
+def test_bag_replayed_through_the_graph(bag, tmp_path):
+    recording = tmp_path / 'recording'
+    res = subprocess.run(CLI + ['run', '--bag', str(bag), '--rate', '0.5', '--record',
+                                str(recording), '--log-dir', str(tmp_path / 'logs')],
+                         capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stdout + res.stderr
+    assert 'bag done' in res.stdout
+    levels = recorded_levels(recording)
+    n_images = BagReader(bag).count()['/camera/image_raw']
+    assert len(levels) >= 0.9 * n_images, f'{len(levels)} warning arrays for {n_images} frames'
+    contact = ground_truth_contact_ns(bag)
+    if contact is not None:
+        warned = [stamp for stamp, level in levels if level >= LEVEL_WARNING]
+        assert warned, f'no WARNING in a collision bag:\n{res.stdout}'
+        lead_s = (contact - warned[0]) / 1e9
+        print(f'{bag.name}: first WARNING {lead_s:.2f} s before contact')
+        assert lead_s > 0
+        assert 'WARNING' in res.stdout or 'CRITICAL' in res.stdout  # echoed as on the display
+    else:
+        assert max(level for _, level in levels) <= LEVEL_CAUTION, res.stdout
+
+
+def test_recording_of_a_killed_run_is_readable(tmp_path):
+    bag = ROOT / 'bags' / 'crossing_collision'
+    recording = tmp_path / 'recording'
+    proc = subprocess.Popen(CLI + ['run', '--bag', str(bag), '--rate', '0.5', '--record',
+                                   str(recording), '--log-dir', str(tmp_path / 'logs')],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        deadline = time.monotonic() + 300
+        while time.monotonic() < deadline and proc.poll() is None:
+            files = list(recording.glob('*.mcap')) if recording.exists() else []
+            if files and files[0].stat().st_size > 3_000_000:
+                break
+            time.sleep(0.1)
+        assert proc.poll() is None, proc.stdout.read()
+        children = [int(p) for p in subprocess.run(['pgrep', '-P', str(proc.pid)],
+                                                    capture_output=True, text=True).stdout.split()]
+        assert len(children) == 3
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    reader = BagReader(recording)
+    assert reader.truncated
+    counts = reader.count()
+    assert counts['/camera/image_raw'] >= 3
+    last = list(reader.messages(['/camera/image_raw']))[-1].decode()
+    assert len(last.data) == last.height * last.step
+    # The nodes die with their launcher: no orphans left on the graph.
+    deadline = time.monotonic() + 20
+    while time.monotonic() < deadline and any(map(process_alive, children)):
+        time.sleep(0.1)
+    assert not [c for c in children if process_alive(c)]

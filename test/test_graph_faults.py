@@ -1,0 +1,117 @@
+"""Faults in the running graph: bad images, QoS mismatches, a node killed and restarted."""
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import Image
+
+from cyclist_state_msgs.msg import WheelDetectionArray, WheelEllipseArray
+from cyclist_state_ros import conversions
+from cyclist_state_ros.graph import NodeGraph
+from cyclist_state_ros.nodes.common import array_to_image_msg
+
+sys.path.insert(0, str(Path(__file__).resolve().parent / 'helpers'))
+from ros_probe import RosProbe  # noqa: E402
+
+RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+
+
+def frame(i: int, width: int = 512, height: int = 256) -> Image:
+    rng = np.random.default_rng(i)
+    image = rng.integers(0, 255, (height, width, 3), dtype=np.uint8)
+    return array_to_image_msg(image, conversions.make_header(10**18 + i * 10**8, 'camera_optical'))
+
+
+def corrupted_images() -> dict[str, Image]:
+    wrong_step = frame(1)
+    wrong_step.step = 100
+    unknown = frame(2)
+    unknown.encoding = '16UC1'
+    short = frame(3)
+    short.data = bytes(short.data[: len(short.data) // 2])
+    return {'wrong step': wrong_step, 'unknown encoding': unknown, 'short data': short}
+
+
+def test_corrupted_images_are_counted_and_skipped(tmp_path):
+    with NodeGraph(tmp_path / 'logs') as graph, RosProbe('fault_probe') as probe:
+        graph.start(('wheel_detector',))
+        pub = probe.node.create_publisher(Image, '/camera/image_raw', RELIABLE)
+        wheels = []
+        diagnostics = []
+        probe.node.create_subscription(WheelDetectionArray, '/cyclist/wheels', wheels.append,
+                                       RELIABLE)
+        probe.node.create_subscription(DiagnosticArray, '/diagnostics', diagnostics.append, 10)
+        assert probe.spin_until(lambda: pub.get_subscription_count() >= 1, 60)
+        for msg in corrupted_images().values():
+            pub.publish(msg)
+        good = frame(4)
+        pub.publish(good)
+        assert probe.spin_until(lambda: len(wheels) >= 1, 60)
+        assert wheels[0].header.stamp == good.header.stamp and len(wheels) == 1
+
+        def errors_reported() -> bool:
+            for array in diagnostics:
+                for status in array.status:
+                    values = {kv.key: kv.value for kv in status.values}
+                    if status.name.startswith('wheel_detector') and values.get('errors') == '3':
+                        return status.level == DiagnosticStatus.WARN
+            return False
+        assert probe.spin_until(errors_reported, 10)
+        assert all(n.alive for n in graph.nodes.values())
+    log = (tmp_path / 'logs' / 'wheel_detector.log').read_text()
+    assert 'step 100 < width*channels 1536' in log
+    assert "unsupported image encoding '16UC1'" in log
+
+
+def test_best_effort_camera_against_reliable_subscriber_is_reported(tmp_path):
+    graph = NodeGraph(tmp_path / 'logs',
+                      node_args={'wheel_detector': ['-p', 'image_reliability:=reliable']})
+    with graph, RosProbe('qos_probe') as probe:
+        graph.start(('wheel_detector',))
+        best_effort = QoSProfile(depth=2, reliability=ReliabilityPolicy.BEST_EFFORT)
+        probe.node.create_publisher(Image, '/camera/image_raw', best_effort)
+        log = tmp_path / 'logs' / 'wheel_detector.log'
+        assert probe.spin_until(lambda: log.is_file() and 'QoS incompatible' in log.read_text(),
+                                60)
+    text = log.read_text()
+    assert "'/camera/image_raw'" in text and 'RELIABILITY' in text
+
+
+def test_killed_node_rejoins_and_output_resumes(tmp_path):
+    with NodeGraph(tmp_path / 'logs') as graph, RosProbe('restart_probe') as probe:
+        graph.start(('wheel_detector', 'ellipse_fitter'))
+        pub = probe.node.create_publisher(Image, '/camera/image_raw', RELIABLE)
+        ellipses = []
+        probe.node.create_subscription(WheelEllipseArray, '/cyclist/ellipses',
+                                       lambda m: ellipses.append(time.monotonic()), RELIABLE)
+        assert probe.spin_until(lambda: pub.get_subscription_count() >= 2, 60)
+        i = 0
+
+        def publish_until(condition, timeout) -> bool:
+            nonlocal i
+            deadline = time.monotonic() + timeout
+            while time.monotonic() < deadline:
+                pub.publish(frame(i))
+                i += 1
+                if probe.spin_until(condition, 0.1):
+                    return True
+            return False
+
+        assert publish_until(lambda: len(ellipses) >= 3, 60)
+        graph.kill_node('ellipse_fitter')
+        assert probe.spin_until(lambda: pub.get_subscription_count() == 1, 30)
+        before = len(ellipses)
+        graph.start_node('ellipse_fitter')
+        # Rejoined: its image and wheel subscriptions are both visible in the graph again.
+        assert probe.spin_until(lambda: pub.get_subscription_count() >= 2
+                                and probe.node.count_subscribers('/cyclist/wheels') >= 1, 60)
+        rejoined = time.monotonic()
+        assert publish_until(lambda: len(ellipses) > before, 30)
+        resumed_after = ellipses[before] - rejoined
+        print(f'ellipse output resumed {resumed_after:.2f} s after the restarted node matched')
+        assert resumed_after < 1.0
+        assert graph.nodes['wheel_detector'].alive
