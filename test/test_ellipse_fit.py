@@ -186,3 +186,43 @@ def test_direct_least_squares_recovers_an_ellipse_from_points():
     geo, ok_geo = _geometric(conic, (30.0, 20.0), 15.0)
     assert ok[0] and ok_geo[0]
     assert geo[0] == pytest.approx([30, 20, 12, 5, 2.0], abs=1e-6)
+
+
+def _rim_in_tyre(road: int, tyre: int) -> tuple[np.ndarray, Ellipse]:
+    """A bright rim disk inside a dark tyre ring (rim radius 0.86 x tyre) on a flat road."""
+    image = np.full((140, 140), road, np.uint8)
+    cv2.ellipse(image, (70, 70), (40, 52), 20, 0, 360, tyre, -1, cv2.LINE_AA)
+    cv2.ellipse(image, (70, 70), (34, 45), 20, 0, 360, 200, -1, cv2.LINE_AA)
+    image = cv2.GaussianBlur(image, (0, 0), 1.5)
+    noise = np.random.default_rng(0).normal(0, 2, image.shape)
+    image = np.clip(image + noise, 0, 255).astype(np.uint8)
+    return image, Ellipse(70, 70, 52, 40, math.radians(20) + math.pi / 2)
+
+
+@pytest.mark.parametrize('road, tyre', [(80, 70), (50, 40), (100, 60)])
+def test_faint_tyre_edge_around_a_strong_rim_grows_the_pick(road, tyre, monkeypatch):
+    from cyclist_state_ros.core import ellipse_fit
+    from cyclist_state_ros.core.ellipse import ellipse_bounding_box
+    image, truth = _rim_in_tyre(road, tyre)
+    box = ellipse_bounding_box(truth)            # a tight detector box around the tyre
+    fitted = fit_wheel_ellipse(image, box)
+    assert fitted is not None and ellipse_overlap(fitted.ellipse, truth) > 0.9
+    # Without the growth step the rim (overlap ~0.74) is what the arcs give for faint tyres.
+    monkeypatch.setattr(ellipse_fit, 'RIM_MAX_BOX_FILL_EDGE', 0.0)
+    rim = fit_wheel_ellipse(image, box)
+    if (road, tyre) != (100, 60):
+        assert rim is not None and ellipse_overlap(rim.ellipse, truth) < 0.8
+
+
+def test_rim_in_a_loose_box_is_scaled_to_the_tyre_with_lower_support():
+    # Tyre and road alike (no visible tyre edge), box much larger than the rim: the known rim /
+    # tyre ratio gives the tyre, and the support says it was inferred.
+    from cyclist_state_ros.core import ellipse_fit
+    from cyclist_state_ros.core.ellipse import ellipse_bounding_box
+    image, truth = _rim_in_tyre(45, 45)
+    x0, y0, x1, y1 = ellipse_bounding_box(truth)
+    grow_x, grow_y = 0.12 * (x1 - x0), 0.12 * (y1 - y0)
+    box = (x0 - grow_x, y0 - grow_y, x1 + grow_x, y1 + grow_y)
+    fitted = fit_wheel_ellipse(image, box)
+    assert fitted is not None and ellipse_overlap(fitted.ellipse, truth) > 0.85
+    assert fitted.support <= ellipse_fit.RIM_INFERRED_SUPPORT

@@ -62,6 +62,21 @@ OUTER_MIN_RELATIVE_SUPPORT = 0.65
 # and the least fraction of rays that must find it on one ellipse.
 OUTER_MIN_RISE = 2.0
 OUTER_MIN_RAYS = 0.4
+# A pick whose bounds span less than this fraction of the box (in both directions) is taken for
+# the rim: a detector's wheel box is tight around the tyre, and bicycle rims are 0.82-0.9 of the
+# tyre's outer radius (renderer: 0.83-0.91). Then concentric copies 1.06-1.45 x larger are tried
+# for the tyre's outer edge; without one, the typical rim / tyre ratio scales it, and its support
+# is multiplied by RIM_INFERRED_SUPPORT.
+RIM_MAX_BOX_FILL = 0.8
+# Up to this fill, a pick that is brighter inside than outside (a rim) is also searched for the
+# tyre's edge, but only an edge found in the image grows it.
+RIM_MAX_BOX_FILL_EDGE = 0.93
+# Least median step (gray levels / px, on the smoothed working image) across a grown copy's
+# perimeter that counts as the tyre's outer edge.
+GROW_MIN_STEP = 1.5
+RIM_TO_TYRE_SCALES = (1.06, 1.45)
+RIM_TO_TYRE_RATIO = 0.87
+RIM_INFERRED_SUPPORT = 0.5
 
 
 @dataclass
@@ -768,6 +783,80 @@ def _outer_tyre_search(row: np.ndarray, e: _Edges, n_rays: int = 72
     return geo, float(hits.mean()), rms
 
 
+def _fills_box(row: np.ndarray, box: np.ndarray) -> float:
+    """How much of the box an ellipse spans: the larger of (bounds width / box width) and (bounds
+    height / box height); 0 when its centre is off the box centre by > 15 % of the box size."""
+    cx, cy, a, b, ang = (float(v) for v in row)
+    c, s = math.cos(ang), math.sin(ang)
+    hw, hh = math.hypot(a * c, b * s), math.hypot(a * s, b * c)
+    bw, bh = box[2] - box[0], box[3] - box[1]
+    if (abs(cx - 0.5 * (box[0] + box[2])) > 0.15 * bw
+            or abs(cy - 0.5 * (box[1] + box[3])) > 0.15 * bh):
+        return 0.0
+    return max(2 * hw / bw, 2 * hh / bh)
+
+
+def _grow_to_tyre(row: np.ndarray, e: _Edges, box: np.ndarray
+                  ) -> tuple[np.ndarray, float] | None:
+    """The tyre's outer contour from a rim ellipse that fills clearly less of the wheel box than
+    a tyre would (fill < RIM_MAX_BOX_FILL), or less than RIM_MAX_BOX_FILL_EDGE while brighter
+    inside than outside (a rim in a dark tyre): the concentric copy, scaled by s in [RIM_TO_TYRE_SCALES], whose perimeter has
+    the strongest one-polarity intensity step across it on the smoothed image (dark rubber ->
+    road, or the reverse), as long as it stays within the box (+ 8 %). Without such a step, and
+    only below RIM_MAX_BOX_FILL, the known rim/tyre radius ratio of bicycle wheels (~0.87) gives the scale. Returns (geometry,
+    support factor): the fraction of its perimeter with the step, or RIM_INFERRED_SUPPORT when
+    inferred from the ratio alone (so callers see a weaker ellipse)."""
+    cx, cy, a, b, ang = (float(v) for v in row)
+    fill = _fills_box(row, box)
+    if fill <= 0.0:
+        return None
+    low, high = RIM_TO_TYRE_SCALES
+    high = min(high, 1.08 / fill)
+    if high < low:
+        return None
+    scales = np.r_[1.0, np.arange(low, high + 1e-9, 0.02)]
+    t = np.linspace(0.0, 2 * np.pi, 64, endpoint=False)
+    ca, sa = math.cos(ang), math.sin(ang)
+    ux, uy = np.cos(t) * ca * a - np.sin(t) * sa * b, np.cos(t) * sa * a + np.sin(t) * ca * b
+    nx, ny = np.cos(t) * ca * b - np.sin(t) * sa * a, np.cos(t) * sa * b + np.sin(t) * ca * a
+    norm = np.hypot(nx, ny)
+    nx, ny = nx / norm, ny / norm
+    px = cx + scales[:, None] * ux[None]
+    py = cy + scales[:, None] * uy[None]
+    h, w = e.smooth.shape
+    smooth = e.smooth.astype(np.float32)
+    outside = cv2.remap(smooth, (px + nx).astype(np.float32), (py + ny).astype(np.float32),
+                        cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    inside = cv2.remap(smooth, (px - nx).astype(np.float32), (py - ny).astype(np.float32),
+                       cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    step = 0.5 * (outside - inside)                  # gray levels per px, outward
+    seen = (px >= 0) & (px <= w - 1) & (py >= 0) & (py <= h - 1)
+    if seen.mean() < 0.5:
+        return None
+    step = np.where(seen, step, np.nan)
+    at_pick = float(np.nanmedian(step[0]))
+    # The tyre's outer edge has the opposite polarity of the rim's edge (bright rim -> dark
+    # tyre -> lighter road); the rim's own steps (the pick's polarity) must not be taken.
+    looks_like_rim = at_pick <= -OUTER_MIN_RISE          # bright inside, dark tyre outside
+    if fill >= RIM_MAX_BOX_FILL and not looks_like_rim:
+        return None
+    polarity = 1.0 if at_pick <= 0.0 else -1.0
+    signed = polarity * step[1:]
+    scales = scales[1:]
+    # Median over the perimeter: robust to the rider's leg or the frame crossing the tyre.
+    strength = np.nanmedian(signed, axis=1)
+    k = int(np.argmax(strength))
+    if strength[k] >= GROW_MIN_STEP:
+        scale = float(scales[k])
+        factor = float(np.nanmean(signed[k] >= 0.5 * strength[k]))
+    elif fill < RIM_MAX_BOX_FILL:
+        scale = float(np.clip(1.0 / RIM_TO_TYRE_RATIO, low, high))
+        factor = RIM_INFERRED_SUPPORT
+    else:
+        return None
+    return np.array([cx, cy, a * scale, b * scale, ang]), factor
+
+
 def _point_distances(geo_row: np.ndarray, pts: np.ndarray) -> np.ndarray:
     """Sampson distances (px) of points to an ellipse."""
     cx, cy, a, b, ang = geo_row
@@ -962,6 +1051,11 @@ def fit_wheel_ellipse_detailed(image: np.ndarray, box, params: EllipseFitParams 
     outer = _outer_tyre_search(final, e)
     if outer is not None:
         final, final_support, final_residual = outer
+    if _fills_box(final, box_work) < RIM_MAX_BOX_FILL_EDGE:
+        # Inside the box: perhaps a rim whose tyre edge the ray search missed.
+        grown = _grow_to_tyre(final, e, box_work)
+        if grown is not None:
+            final, final_support = grown[0], final_support * grown[1]
     ellipse = _to_ellipse(final, scale, (cx0, cy0))
     wheel = box.wheel if isinstance(box, WheelDetection) else 0
     result = WheelEllipse(ellipse, float(final_support), float(final_residual / scale),

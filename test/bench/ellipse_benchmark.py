@@ -116,13 +116,13 @@ def _summary(evaluation: DetectionEvaluation, times: list[float], cpu: list[floa
 
 
 def _synthetic_wheel_crops(source: str, count: int, seed: int, synth_root: Path | None):
-    """Yields (image, box, true ellipse) for `count` wheels."""
+    """Yields (image, box, true ellipse, visible fraction) for `count` wheels."""
     rng = np.random.default_rng(seed)
     if source == 'wheels':
         from cyclist_state_ros.core.ellipse_synth import render_wheel
         for _ in range(count):
             wheel = render_wheel(rng, size=int(rng.uniform(16, 160)))
-            yield wheel.image, wheel.box, wheel.ellipse
+            yield wheel.image, wheel.box, wheel.ellipse, 1.0
         return
     yield from _renderer_crops(rng, count, synth_root)
 
@@ -159,7 +159,7 @@ def _renderer_crops(rng: np.random.Generator, count: int, synth_root: Path | Non
                 jit = rng.uniform(-0.08, 0.08, size=4) * np.array([bw, bh, bw, bh])
                 box = (x0 - 0.06 * bw + jit[0], y0 - 0.06 * bh + jit[1],
                        x1 + 0.06 * bw + jit[2], y1 + 0.06 * bh + jit[3])
-                yield image, box, wheel.ellipse
+                yield image, box, wheel.ellipse, wheel.visible_fraction
                 produced += 1
                 if produced >= count:
                     return
@@ -191,7 +191,7 @@ def bench_synthetic(source: str, count: int, seed: int, synth_root: Path | None)
     by_view = {view: {name: DetectionEvaluation() for name in DETECTORS}
                for view in ('side_on', 'edge_on')}
     crops = _synthetic_wheel_crops(source, count, seed, synth_root)
-    for image, box, truth in tqdm(crops, total=count, desc=f'synthetic ({source})', unit='crop'):
+    for image, box, truth, visible in tqdm(crops, total=count, desc=f'synthetic ({source})', unit='crop'):
         view = 'side_on' if truth.semi_minor >= 0.3 * truth.semi_major else 'edge_on'
         gray = to_gray(image)
         start, start_cpu = time.perf_counter(), time.thread_time()
