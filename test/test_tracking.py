@@ -109,3 +109,19 @@ def test_ego_displacement_arc():
 def test_unknown_filter_is_rejected():
     with pytest.raises(ValueError, match='filter must be one of'):
         FilterParams(filter='lstm')
+
+
+def test_systematic_resampling_matches_filterpy():
+    from filterpy.monte_carlo import systematic_resample as filterpy_resample
+    from cyclist_state_ros.core.tracking import systematic_resample
+
+    class SameOffset:  # hands our function the offset filterpy draws from numpy's global RNG
+        def random(self):
+            return np.random.random()
+
+    w = np.random.default_rng(0).random(500)
+    w /= w.sum()
+    np.random.seed(5)
+    expected = filterpy_resample(w)
+    np.random.seed(5)
+    assert np.array_equal(systematic_resample(w, SameOffset()), expected)

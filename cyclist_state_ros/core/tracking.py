@@ -15,7 +15,6 @@ from typing import Protocol
 
 import numpy as np
 from filterpy.kalman import KalmanFilter, MerweScaledSigmaPoints, UnscentedKalmanFilter
-from filterpy.monte_carlo import systematic_resample
 
 from cyclist_state_ros.core.camera import CameraModel
 from cyclist_state_ros.core.cyclist_association import (CONFIRMED, CyclistMeasurement,
@@ -58,6 +57,16 @@ def ego_displacement(speed: float, yaw_rate: float, dt: float) -> tuple[float, f
     if abs(yaw_rate) < 1e-6:
         return speed * dt, 0.0, dyaw
     return speed / yaw_rate * math.sin(dyaw), speed / yaw_rate * (1.0 - math.cos(dyaw)), dyaw
+
+
+def systematic_resample(weights: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Systematic resampling indices (the algorithm of filterpy.monte_carlo.systematic_resample,
+    vectorised, and drawing from our seeded generator rather than numpy's global one)."""
+    n = len(weights)
+    positions = (rng.random() + np.arange(n)) / n
+    cumulative = np.cumsum(weights)
+    cumulative[-1] = 1.0  # guard against round-off below 1
+    return np.searchsorted(cumulative, positions, side='right')
 
 
 def gaussian_samples(mean: np.ndarray, cov: np.ndarray, n: int,
@@ -430,7 +439,7 @@ class CoordinatedTurnParticle:
 
     It weighs the axis-ratio cue of each wheel directly (no need to pick among the four heading
     candidates), and the rear->front heading modulo pi when the wheels are unlabelled; systematic
-    resampling (filterpy) with a little roughening when the effective size halves.
+    resampling with a little roughening when the effective size halves.
     """
 
     def __init__(self, meas: CyclistMeasurement, params: FilterParams,
@@ -537,7 +546,7 @@ class CoordinatedTurnParticle:
         self.w = w / w.sum()
         n = len(self.w)
         if 1.0 / np.sum(self.w ** 2) < n / 2:
-            idx = systematic_resample(self.w)
+            idx = systematic_resample(self.w, self.rng)
             self.p = self.p[idx]
             self.w = np.full(n, 1.0 / n)
             # Roughening keeps the cloud from collapsing onto a few copies.
