@@ -11,8 +11,9 @@ from cyclist_state_ros.core.camera import tdcb_default_camera
 from cyclist_state_ros.core.ellipse import ellipse_points
 from cyclist_state_ros.core.types import Ellipse
 from cyclist_state_ros.data.synth.bicycle import BicyclePose, bicycle_primitives, circle_n_for
-from cyclist_state_ros.data.synth.primitives import TYRE, Primitive, project_primitive, rasterize
-from cyclist_state_ros.data.synth.render import Effects, SequenceRenderer
+from cyclist_state_ros.data.synth.primitives import (FRAME, RIDER, TYRE, Primitive,
+                                                     project_primitive, rasterize)
+from cyclist_state_ros.data.synth.render import Effects, SequenceRenderer, object_draw_order
 from cyclist_state_ros.data.synth.scenarios import sample_bicycle, sample_scene
 
 CAM = tdcb_default_camera(512, 256)
@@ -116,9 +117,11 @@ def test_visible_fraction_counts_occluders_and_borders() -> None:
                        crank_angle=0.0)
     prims, wheels = bicycle_primitives(bike, pose, 0, 1.0, 200)
     rear = wheels[0]
-    order = [pr for pr in (project_primitive(CAM, p, 0) for p in prims) if pr is not None]
+    # The wheels alone (the own frame and rider: test_synth_visibility.py), in draw order.
+    order = object_draw_order([pr for pr in (project_primitive(CAM, p, 0) for p in prims)
+                               if pr is not None and pr.part not in (FRAME, RIDER)])
     tyre_pos = next(i for i, pr in enumerate(order) if pr.wheel_key == rear.key)
-    # Own frame and rider never hide the contour; the other wheel here does not overlap.
+    # The other wheel here does not overlap.
     assert renderer._visible_fraction(order, tyre_pos, rear, 0) == pytest.approx(1.0)
     # A wall of another object in front of the left half of the rear wheel.
     c = rear.center

@@ -37,6 +37,7 @@ class CyclistTruth:
     speed: float
     wheel_diameter: float  # m, tyre outer diameter
     wheelbase: float  # m
+    lean: float = 0.0  # rad, bicycle roll; + leans to its left (base_link +y when heading +x)
 
 
 @dataclass

@@ -10,9 +10,10 @@ rendering):
 - each wheel's ellipse is CameraModel.project_circle of the tyre's outer 3D circle, exactly;
 - visible_fraction is the fraction (by image arc length) of that outer contour inside the image and
   not covered by anything drawn later: other cyclists, static objects, moving cars, the ego's
-  bonnet, and the tyre or rim of the same bicycle's other wheel. The cyclist's own frame, spokes
-  and rider do not count as occluders: they are thin or in front of a small part only, and a
-  wheel fitter must look past them;
+  bonnet, and the cyclist's own rider, frame tubes, mudguards, cranks and other wheel (only the
+  wheel's own hub and sidewall band, drawn after its tyre but inside its outer contour, are
+  skipped). The occluders are rasterised anti-aliased into a mask, as in the image, and a contour
+  sample is hidden where they cover at least half of its pixel;
 - a cyclist box is the extent of everything drawn for it (bicycle and rider), clipped to the image
   (out_of_image when clipping cut it); occluded>10/40/80 from the fraction of its in-image
   silhouette covered by later-drawn other objects.
@@ -34,9 +35,9 @@ from cyclist_state_ros.data.groundtruth import CyclistTruth, EgoTruth, FrameTrut
 from cyclist_state_ros.data.synth.bicycle import (BicyclePose, WheelCircle, bicycle_primitives,
                                                   circle_n_for, wheel_circles)
 from cyclist_state_ros.data.synth.geometry import world_to_base, world_to_road
-from cyclist_state_ros.data.synth.primitives import (NEAR, OBJECT, RIM, TYRE, Primitive,
-                                                     Projected, bbox_intersects,
-                                                     project_primitive, rasterize)
+from cyclist_state_ros.data.synth.primitives import (NEAR, OBJECT, Primitive, Projected,
+                                                     bbox_intersects, project_primitive,
+                                                     rasterize)
 from cyclist_state_ros.data.synth.scenarios import CyclistSpec, SceneSpec
 from cyclist_state_ros.data.synth.scene import (Lighting, build_road_texture, build_sky_panorama,
                                                 build_static_scene, car_primitives,
@@ -44,6 +45,9 @@ from cyclist_state_ros.data.synth.scene import (Lighting, build_road_texture, bu
 
 IMAGE_SUFFIXES = ('.jpg', '.jpeg', '.png', '.bmp')
 HOOD_OWNER = -3  # owner id of the ego's bonnet in the draw order
+# A contour sample counts as hidden when occluders cover at least half of its pixel: the mask is
+# drawn anti-aliased like the image, so thin tubes (mudguards, frame) hide what they visibly hide.
+HIDDEN_COVERAGE = 128
 
 
 @dataclass
@@ -121,6 +125,17 @@ def cyclist_wheel_circles(scene: SceneSpec, index: int, t: float) -> list[WheelC
     ex, ey, eyaw = (float(v[0]) for v in scene.ego_motion.pose(np.array([t])))
     pose, _ = bicycle_pose(scene.cyclists[index], t, ex, ey, eyaw)
     return wheel_circles(scene.cyclists[index].bike, pose, index)
+
+
+def object_draw_order(projected: list[Projected]) -> list[Projected]:
+    """One object's projected primitives far to near; the parts of a wheel (same group) take its
+    hub's depth and keep their `order` (spokes, rim, tyre, hub), so they are drawn together."""
+    group_depth = {pr.group: pr.depth for pr in projected
+                   if pr.group is not None and pr.order == 3}
+    for pr in projected:
+        if pr.group is not None and pr.group in group_depth:
+            pr.depth = group_depth[pr.group]
+    return sorted(projected, key=lambda pr: (-pr.depth, pr.order))
 
 
 @functools.lru_cache(maxsize=4)
@@ -324,7 +339,7 @@ class SequenceRenderer:
             states.append({'x': float(mid_b[0]), 'y': float(mid_b[1]),
                            'vx': c * st['vx'] + s * st['vy'], 'vy': -s * st['vx'] + c * st['vy'],
                            'heading': float(np.angle(np.exp(1j * (st['heading'] - eyaw)))),
-                           'speed': st['speed']})
+                           'speed': st['speed'], 'lean': st['lean']})
         return prims_all, wheels_all, states
 
     def _static_to_base(self, ex: float, ey: float, eyaw: float) -> list[tuple[float, list]]:
@@ -439,13 +454,7 @@ class SequenceRenderer:
                 pr = project_primitive(cam, p, owner)
                 if pr is not None and bbox_intersects(pr.bbox, (-w, -h, 2 * w, 2 * h)):
                     projected.append(pr)
-            group_depth = {pr.group: pr.depth for pr in projected
-                           if pr.group is not None and pr.order == 3}
-            for pr in projected:
-                if pr.group is not None and pr.group in group_depth:
-                    pr.depth = group_depth[pr.group]
-            projected.sort(key=lambda pr: (-pr.depth, pr.order))
-            order.extend(projected)
+            order.extend(object_draw_order(projected))
         order.extend(self.hood)  # the ego's bonnet hides the bottom of the view
         haze = self.haze_color
         for pr in order:
@@ -460,7 +469,8 @@ class SequenceRenderer:
         boxes = self._boxes(order)
         cyclists = [CyclistTruth(trackid=c.trackid, x=st['x'], y=st['y'], vx=st['vx'],
                                  vy=st['vy'], heading=st['heading'], speed=st['speed'],
-                                 wheel_diameter=c.bike.wheel_diameter, wheelbase=c.bike.wheelbase)
+                                 wheel_diameter=c.bike.wheel_diameter, wheelbase=c.bike.wheelbase,
+                                 lean=st['lean'])
                     for c, st in zip(scene.cyclists, states)]
         ego = EgoTruth(x=ex, y=ey, yaw=eyaw, speed=scene.ego_motion.speed,
                        yaw_rate=scene.ego_motion.yaw_rate)
@@ -509,16 +519,17 @@ class SequenceRenderer:
             roi = (x0, y0, x1, y1)
             mask = np.zeros((y1 - y0, x1 - x0), np.uint8)
             for pr in order[pos + 1:]:
-                own = pr.owner == k
-                if own and not (pr.part in (TYRE, RIM) and pr.group is not None
-                                and pr.group != wheel.key[1]):
+                # Everything drawn after the tyre covers it, the cyclist's own rider, frame and
+                # other wheel included; only this wheel's own later parts (sidewall band, hub)
+                # lie inside its outer contour and are skipped.
+                if pr.owner == k and pr.group == wheel.key[1]:
                     continue
                 if bbox_intersects(pr.bbox, roi):
-                    rasterize(mask, pr, color=255, offset=(x0, y0), antialias=False)
+                    rasterize(mask, pr, color=255, offset=(x0, y0))
             if mask.any():
                 px = np.clip(np.round(uv[:, 0]).astype(int) - x0, 0, mask.shape[1] - 1)
                 py = np.clip(np.round(uv[:, 1]).astype(int) - y0, 0, mask.shape[0] - 1)
-                visible &= mask[py, px] == 0
+                visible &= mask[py, px] < HIDDEN_COVERAGE
         total = float(weight.sum())
         return float(weight[visible].sum() / total) if total > 0 else 0.0
 
