@@ -39,6 +39,20 @@ DEFAULT_REAL = Path(__file__).resolve().parents[2] / '..' / 'shared' / 'data' / 
 DETECTORS = ('ours', 'cv_findEllipses', 'cv_EdgeDrawing')
 
 
+# Buckets: (name, low inclusive, high exclusive).
+RATIO_BUCKETS = {'axis_ratio_0.0-0.1': (0.0, 0.1), 'axis_ratio_0.1-0.2': (0.1, 0.2), 'axis_ratio_0.2-0.3': (0.2, 0.3),
+                 'axis_ratio_0.3-0.6': (0.3, 0.6), 'axis_ratio_0.6-1.0': (0.6, 1.01)}
+VISIBLE_BUCKETS = {'visible_0.0-0.5': (0.0, 0.5), 'visible_0.5-0.8': (0.5, 0.8), 'visible_0.8-0.95': (0.8, 0.95),
+                   'visible_0.95-1.0': (0.95, 1.01)}
+
+
+def _bucket(buckets: dict[str, tuple[float, float]], value: float) -> str:
+    for name, (low, high) in buckets.items():
+        if low <= value < high:
+            return name
+    raise ValueError(f'{value} is in no bucket of {list(buckets)}')
+
+
 def _require_contrib() -> None:
     if not hasattr(cv2, 'ximgproc'):
         sys.exit('cv2.ximgproc is missing: run this through test/bench/ellipse_benchmark.sh '
@@ -115,7 +129,8 @@ def _summary(evaluation: DetectionEvaluation, times: list[float], cpu: list[floa
             f'cpu_{time_key}': float(np.median(cpu)), 'curve': evaluation.curve()}
 
 
-def _synthetic_wheel_crops(source: str, count: int, seed: int, synth_root: Path | None):
+def _synthetic_wheel_crops(source: str, count: int, seed: int, synth_root: Path | None,
+                           min_visible: float = 0.5, min_axis_ratio: float = 0.1):
     """Yields (image, box, true ellipse, visible fraction) for `count` wheels."""
     rng = np.random.default_rng(seed)
     if source == 'wheels':
@@ -124,7 +139,7 @@ def _synthetic_wheel_crops(source: str, count: int, seed: int, synth_root: Path 
             wheel = render_wheel(rng, size=int(rng.uniform(16, 160)))
             yield wheel.image, wheel.box, wheel.ellipse, 1.0
         return
-    yield from _renderer_crops(rng, count, synth_root)
+    yield from _renderer_crops(rng, count, synth_root, min_visible, min_axis_ratio)
 
 
 def _renderer_crops(rng: np.random.Generator, count: int, synth_root: Path | None,
@@ -182,24 +197,29 @@ def _crop_like_ours(gray: np.ndarray, box, params: EllipseFitParams):
     return crop, cx0, cy0, crop.shape[1] / (cx1 - cx0)
 
 
-def bench_synthetic(source: str, count: int, seed: int, synth_root: Path | None) -> dict:
+def bench_synthetic(source: str, count: int, seed: int, synth_root: Path | None,
+                    min_visible: float = 0.5, min_axis_ratio: float = 0.1) -> dict:
     params = EllipseFitParams()
     evaluations = {name: DetectionEvaluation() for name in DETECTORS}
     times: dict[str, list[float]] = {name: [] for name in DETECTORS}
     cpu: dict[str, list[float]] = {name: [] for name in DETECTORS}
-    # Also split by view: side-on (axis ratio >= 0.3) and edge-on (< 0.3) wheels.
-    by_view = {view: {name: DetectionEvaluation() for name in DETECTORS}
-               for view in ('side_on', 'edge_on')}
-    crops = _synthetic_wheel_crops(source, count, seed, synth_root)
+    # Also split by view (side-on: axis ratio >= 0.3, edge-on: < 0.3), by finer axis-ratio
+    # bands and by the renderer's visible_fraction (which misses the wheel's own rider).
+    buckets = {bucket: {name: DetectionEvaluation() for name in DETECTORS}
+               for bucket in ('side_on', 'edge_on') + tuple(RATIO_BUCKETS) + tuple(VISIBLE_BUCKETS)}
+    crops = _synthetic_wheel_crops(source, count, seed, synth_root, min_visible, min_axis_ratio)
     for image, box, truth, visible in tqdm(crops, total=count, desc=f'synthetic ({source})', unit='crop'):
-        view = 'side_on' if truth.semi_minor >= 0.3 * truth.semi_major else 'edge_on'
+        ratio = truth.semi_minor / truth.semi_major
+        crop_buckets = ['side_on' if ratio >= 0.3 else 'edge_on',
+                        _bucket(RATIO_BUCKETS, ratio), _bucket(VISIBLE_BUCKETS, visible)]
         gray = to_gray(image)
         start, start_cpu = time.perf_counter(), time.thread_time()
         fitted = fit_wheel_ellipse(gray, box, params)
         times['ours'].append(1000.0 * (time.perf_counter() - start))
         cpu['ours'].append(1000.0 * (time.thread_time() - start_cpu))
         evaluations['ours'].add_image([fitted.ellipse] if fitted else [], [truth])
-        by_view[view]['ours'].add_image([fitted.ellipse] if fitted else [], [truth])
+        for bucket in crop_buckets:
+            buckets[bucket]['ours'].add_image([fitted.ellipse] if fitted else [], [truth])
         crop, x0, y0, scale = _crop_like_ours(gray, box, params)
         for name in ('cv_findEllipses', 'cv_EdgeDrawing'):
             start, start_cpu = time.perf_counter(), time.thread_time()
@@ -212,11 +232,13 @@ def bench_synthetic(source: str, count: int, seed: int, synth_root: Path | None)
                 best = [Ellipse(e.center_x / scale + x0, e.center_y / scale + y0,
                                 e.semi_major / scale, e.semi_minor / scale, e.angle)]
             evaluations[name].add_image(best, [truth])
-            by_view[view][name].add_image(best, [truth])
+            for bucket in crop_buckets:
+                buckets[bucket][name].add_image(best, [truth])
     out = {name: _summary(evaluations[name], times[name], cpu[name], 'ms_per_crop')
            for name in DETECTORS}
     for name in DETECTORS:
-        out[name]['by_view'] = {view: by_view[view][name].main.as_dict() for view in by_view}
+        out[name]['by_bucket'] = {bucket: buckets[bucket][name].main.as_dict()
+                                  for bucket in buckets if buckets[bucket][name].main.n_gt}
     return out
 
 
@@ -240,6 +262,10 @@ def main(argv: list[str] | None = None) -> int:
                         help='output folder of `cyclist-state synth` (for --synthetic renderer)')
     parser.add_argument('--crops', type=int, default=300, help='synthetic wheel crops')
     parser.add_argument('--seed', type=int, default=0)
+    parser.add_argument('--min-visible', type=float, default=0.5,
+                        help='renderer crops: least visible_fraction of a wheel to evaluate it')
+    parser.add_argument('--min-axis-ratio', type=float, default=0.1,
+                        help='renderer crops: least semi-minor / semi-major to evaluate a wheel')
     parser.add_argument('--json', type=Path, default=None, help='write all numbers here')
     args = parser.parse_args(argv)
     _require_contrib()
@@ -253,15 +279,19 @@ def main(argv: list[str] | None = None) -> int:
         _print_table(f'real: {args.real} (full image)', report['real'], 'ms_per_image')
     if args.synthetic != 'none':
         report['synthetic'] = bench_synthetic(args.synthetic, args.crops, args.seed,
-                                              args.synth_root)
+                                              args.synth_root, args.min_visible,
+                                              args.min_axis_ratio)
+        report['synthetic_selection'] = {'min_visible': args.min_visible,
+                                         'min_axis_ratio': args.min_axis_ratio,
+                                         'min_height_px': 16}
         report['synthetic_source'] = args.synthetic
         _print_table(f'synthetic wheel crops ({args.synthetic}, {args.crops}, seed {args.seed})',
                      report['synthetic'], 'ms_per_crop')
         for name, r in report['synthetic'].items():
-            views = '  '.join(f'{view}: F {v["f_measure"]:.3f} (P {v["precision"]:.3f} R '
-                              f'{v["recall"]:.3f}, {v["n_gt"]} crops)'
-                              for view, v in r['by_view'].items())
-            print(f'  {name:16s} {views}')
+            print(f'  {name}:')
+            for bucket, v in r['by_bucket'].items():
+                print(f'    {bucket:24s} F {v["f_measure"]:.3f} (P {v["precision"]:.3f} '
+                      f'R {v["recall"]:.3f}, {v["n_gt"]} crops)')
     if 'real' in report:
         ours = report['real']['ours']['f_measure']
         others = max(report['real'][n]['f_measure'] for n in DETECTORS[1:])
