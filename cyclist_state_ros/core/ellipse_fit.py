@@ -29,6 +29,10 @@ Steps, all vectorised over arcs and candidates:
    best (same centre, shape and angle, 4-40 % larger), and if the pick is still bright inside and
    dark just outside (a rim inside a dark tyre), an outward search along its normals for the
    tyre's outer edge on the smoothed image (Canny often misses dark rubber on a dark road).
+   Then the box as a prior (a wheel box is tight around the tyre): a pick still clearly smaller
+   than the box (a rim) grows to the concentric copy with the strongest opposite-polarity step
+   across it, within the box; where no such step exists and the pick spans < 80 % of the box,
+   the known rim / tyre radius ratio of bicycle wheels scales it, at half its support.
    None, with the reason, when nothing is supported well enough.
 
 Box mode (`fit_wheel_ellipse`) works on the box plus a margin, resized so that its longer side is
@@ -102,7 +106,7 @@ class EllipseFitParams:
     """Box mode: the crop's longer side is resized to this many px (small crops are upscaled)."""
     box_margin: float = 0.2
     """Box mode: fraction of the box width/height added on each side (boxes may cut the wheel)."""
-    max_arcs_per_quadrant: int = 6
+    max_arcs_per_quadrant: int = 4
     """Box mode: only the longest arcs of each quadrant class are combined."""
 
     RANGES = {
@@ -630,6 +634,14 @@ def _refine_batch(geo: np.ndarray, support: np.ndarray, e: _Edges, tol: float
     if not len(geo):
         return geo, support, np.zeros(0), np.zeros(0)
     pts, grads = _edge_pixels(e)
+    # Only edge pixels near the ellipses' bounds can be inliers (fewer to test; box mode: the
+    # crop's margin drops out).
+    c, s = np.cos(geo[:, 4]), np.sin(geo[:, 4])
+    hw = np.hypot(geo[:, 2] * c, geo[:, 3] * s) + tol + 3.0
+    hh = np.hypot(geo[:, 2] * s, geo[:, 3] * c) + tol + 3.0
+    near = ((pts[:, 0] >= (geo[:, 0] - hw).min()) & (pts[:, 0] <= (geo[:, 0] + hw).max())
+            & (pts[:, 1] >= (geo[:, 1] - hh).min()) & (pts[:, 1] <= (geo[:, 1] + hh).max()))
+    pts, grads = pts[near], grads[near]
     h, w = e.edges.shape
     origin, scale = (w / 2.0, h / 2.0), max(w, h) / 2.0
     design = _design((pts[:, 0] - origin[0]) / scale, (pts[:, 1] - origin[1]) / scale)
