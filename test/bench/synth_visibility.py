@@ -6,7 +6,7 @@
 Renders `frames` frames (10 fps) of seeds 1..N of each scenario, prints per scenario and wheel
 (rear/front) the count and quantiles of visible_fraction of the wheels at least 12 px tall, the
 share below 0.9 and 0.5, then the render rate and the time spent in the ground-truth measurement
-(_wheel_truth) per frame. Timings are of this process on a shared machine: compare runs made
+(_wheel_truth) per frame, wall; rates also per CPU second. Timings are of this process on a shared machine: compare runs made
 back to back.
 """
 from __future__ import annotations
@@ -35,7 +35,7 @@ def main() -> int:
     if args.seeds < 1 or args.frames < 1:
         parser.error('--seeds and --frames must be at least 1')
     cam = tdcb_default_camera(args.width, args.height)
-    render_s = truth_s = 0.0
+    render_s = render_cpu_s = truth_s = 0.0
     rendered = 0
     jobs = [(s, seed) for s in args.scenarios for seed in range(1, args.seeds + 1)]
     fractions: dict[tuple[str, str], list[float]] = {}
@@ -54,9 +54,10 @@ def main() -> int:
 
             renderer._wheel_truth = wheel_truth
             for i in range(args.frames):
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.process_time()
                 frame = renderer.render(i)
                 render_s += time.perf_counter() - t0
+                render_cpu_s += time.process_time() - c0
                 rendered += 1
                 for wt in frame.truth.wheels:
                     if 2 * wt.ellipse.semi_major < 12:
@@ -74,7 +75,8 @@ def main() -> int:
               + f' {v.mean():6.3f} {np.mean(v < 0.9):6.1%} {np.mean(v < 0.5):6.1%}')
     if rendered:
         print(f'{rendered} frames {args.width}x{args.height}: {rendered / render_s:.2f} frames/s '
-              f'rendering, ground-truth wheels {1000 * truth_s / rendered:.2f} ms/frame')
+              f'rendering ({rendered / render_cpu_s:.2f} per CPU second), ground-truth wheels '
+              f'{1000 * truth_s / rendered:.2f} ms/frame')
     return 0
 
 
