@@ -190,3 +190,29 @@ def test_a_capped_track_shows_at_most_caution():
     h = WarningHysteresis(CollisionParams(raise_frames=1))
     assert h.update('young', 0.0, 1.0, 0.5, max_level=LEVEL_CAUTION) == LEVEL_CAUTION
     assert h.update('young', 0.1, 1.0, 0.5) == LEVEL_CRITICAL  # cap lifted: raised at once
+
+
+def test_scene_truth_wheels_are_the_renderers_leaned_wheels():
+    """The evaluation's wheel truth (no rendering) equals the renderer's own truth ellipses,
+    including a turning, leaning cyclist (upright wheels would differ by degrees)."""
+    pytest.importorskip('cyclist_state_ros.data.synth.render')
+    from cyclist_state_ros.core.camera import tdcb_default_camera
+    from cyclist_state_ros.data.collision_eval_data import rendered_scene_truth, scene_truth
+    from cyclist_state_ros.data.synth.scenarios import sample_scene
+    camera = tdcb_default_camera(640, 320)
+    scene = sample_scene('turn_across', 2, 30, 10.0, camera)
+    ours = scene_truth(scene, camera)
+    theirs = rendered_scene_truth(scene, camera, 2)
+    compared = 0
+    for fo, ft in zip(ours.frames, theirs.frames):
+        by_key = {(w.trackid, w.wheel): w.ellipse for w in ft.wheels}
+        for w in fo.wheels:
+            e = by_key.get((w.trackid, w.wheel))
+            if e is None:
+                continue  # fully occluded in the render
+            compared += 1
+            assert abs(w.ellipse.center_x - e.center_x) < 1e-6
+            assert abs(w.ellipse.center_y - e.center_y) < 1e-6
+            assert abs(w.ellipse.semi_major - e.semi_major) < 1e-6
+            assert abs(w.ellipse.semi_minor - e.semi_minor) < 1e-6
+    assert compared > 20

@@ -3,8 +3,8 @@
 Synthetic: scenes come from the renderer's scenario module (sample_scene: the same draws
 `cyclist-state synth` renders). By default their ground truth (SequenceTruth, the shared format) is
 computed here from the scene geometry without rendering images: each wheel is the tyre's outer
-circle, projected exactly (CameraModel.project_circle; the same ellipses as the renderer's to
-< 0.1 px); its visible fraction counts only the image border. With render_truth the renderer's
+circle from the renderer's own geometry (render.cyclist_wheel_circles: lean and steering
+included), projected exactly (CameraModel.project_circle: the renderer's ellipses); its visible fraction counts only the image border. With render_truth the renderer's
 own per-frame truth is used, which also counts occlusion by riders and other cyclists (slower:
 every frame is rendered).
 Bags: /ground_truth/ellipses (with the wheel labels), /ground_truth/states,
@@ -53,6 +53,7 @@ def _visible_fraction(e: Ellipse, camera: CameraModel, n: int = 64) -> float:
 def scene_truth(scene, camera: CameraModel) -> SequenceTruth:
     """SequenceTruth of a renderer SceneSpec, computed from its geometry (no images)."""
     from cyclist_state_ros.data.synth.geometry import world_to_base
+    from cyclist_state_ros.data.synth.render import cyclist_wheel_circles
 
     times = scene.times
     ex, ey, eyaw = scene.ego_motion.pose(times)
@@ -62,17 +63,13 @@ def scene_truth(scene, camera: CameraModel) -> SequenceTruth:
                                       yaw_rate=scene.ego_motion.yaw_rate))
               for k, t in enumerate(times)]
     collisions = []
-    for spec in scene.cyclists:
+    for index, spec in enumerate(scene.cyclists):
         st = spec.motion.state(times)
-        rear, front = spec.motion.contacts(times)
         mid_b = world_to_base(np.stack([st['x'], st['y']], -1), ex, ey, eyaw)
         vel = np.stack([st['vx'], st['vy']], -1)
         c, s = np.cos(eyaw), np.sin(eyaw)
         vel_b = np.stack([c * vel[:, 0] + s * vel[:, 1], -s * vel[:, 0] + c * vel[:, 1]], -1)
-        rear_b = world_to_base(rear, ex, ey, eyaw)
-        front_b = world_to_base(front, ex, ey, eyaw)
         heading_b = st['heading'] - eyaw
-        r = spec.bike.wheel_diameter / 2
         for k in range(len(times)):
             frames[k].cyclists.append(CyclistTruth(
                 trackid=spec.trackid, x=float(mid_b[k, 0]), y=float(mid_b[k, 1]),
@@ -80,11 +77,11 @@ def scene_truth(scene, camera: CameraModel) -> SequenceTruth:
                 heading=float(math.atan2(math.sin(heading_b[k]), math.cos(heading_b[k]))),
                 speed=float(st['speed'][k]), wheel_diameter=spec.bike.wheel_diameter,
                 wheelbase=spec.bike.wheelbase))
-            for label, contact, direction in ((WHEEL_REAR, rear_b[k], heading_b[k]),
-                                              (WHEEL_FRONT, front_b[k],
-                                               heading_b[k] + st['steer'][k])):
-                normal = np.array([-math.sin(direction), math.cos(direction), 0.0])
-                e = camera.project_circle(np.array([contact[0], contact[1], r]), normal, r)
+            # The renderer's exact wheels (lean into curves, steering): the same circles it
+            # projects for its own truth.
+            circles = cyclist_wheel_circles(scene, index, float(times[k]))
+            for label, circle in zip((WHEEL_REAR, WHEEL_FRONT), circles):
+                e = camera.project_circle(circle.center, circle.normal, circle.radius)
                 if e is None:
                     continue
                 vis = _visible_fraction(e, camera)
