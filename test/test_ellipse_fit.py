@@ -226,3 +226,17 @@ def test_rim_in_a_loose_box_is_scaled_to_the_tyre_with_lower_support():
     fitted = fit_wheel_ellipse(image, box)
     assert fitted is not None and ellipse_overlap(fitted.ellipse, truth) > 0.85
     assert fitted.support <= ellipse_fit.RIM_INFERRED_SUPPORT
+
+
+def test_box_prior_prefers_the_ellipse_that_fills_the_box():
+    # A wheel outline with its left part hidden (support ~0.65) around a complete bright disk
+    # (support 1) that spans about half the box: the box says which one is the wheel.
+    image = np.full((160, 160), 128, np.uint8)
+    cv2.ellipse(image, (80, 80), (50, 40), 0, 0, 360, 60, 3, cv2.LINE_AA)
+    cv2.rectangle(image, (20, 20), (60, 140), 128, -1)
+    cv2.circle(image, (90, 82), 34, 220, -1, cv2.LINE_AA)
+    image = cv2.GaussianBlur(image, (0, 0), 1.0)
+    truth = Ellipse(80, 80, 51.5, 41.5, 0.0)
+    fitted = fit_wheel_ellipse(image, (80 - 51.5, 80 - 41.5, 80 + 51.5, 80 + 41.5))
+    assert fitted is not None and ellipse_overlap(fitted.ellipse, truth) > 0.9
+    assert fitted.support < 0.8

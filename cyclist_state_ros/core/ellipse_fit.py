@@ -24,8 +24,8 @@ Steps, all vectorised over arcs and candidates:
    Survivors are refined by refitting to all agreeing (sub-pixel) edge pixels near them.
 7. Clustering: near-duplicate ellipses (center, axes, angle) keep only the best supported.
 
-8. Box mode picks one ellipse: ranked by support x (0.25 + 0.75 x IoU of the ellipse's bounds with
-   the box); then the tyre, not the rim: the largest well-supported ellipse concentric with the
+8. Box mode picks one ellipse: ranked by support x IoU of the ellipse's bounds with the box;
+   then the tyre, not the rim: the largest well-supported ellipse concentric with the
    best (same centre, shape and angle, 4-40 % larger), and if the pick is still bright inside and
    dark just outside (a rim inside a dark tyre), an outward search along its normals for the
    tyre's outer edge on the smoothed image (Canny often misses dark rubber on a dark road).
@@ -56,9 +56,9 @@ ENCODINGS = ('mono8', 'bgr8', 'rgb8')
 _N_BINS = 16                      # gradient-direction bins (over 2 pi) for validation
 _MIN_HIGH_THRESHOLD = 24.0        # Canny high threshold floor (Sobel units): no edges from noise
 _STRAIGHTNESS_MIN = 0.04          # convexity |offset| / box area below this: a straight segment
-# Box mode ranking: support x (floor + (1 - floor) x IoU of the ellipse's bounds with the box);
-# detector boxes are trained on tyre outer contours, so the box itself is strong evidence.
-BOX_PRIOR_FLOOR = 0.25
+# Box mode ranking: support x IoU of the ellipse's bounds with the box. Detector boxes are
+# trained on tyre outer contours, so the box itself is strong evidence (renderer crops: F 0.783
+# with 0.25 + 0.75 x IoU, 0.797 with IoU, 0.780 with IoU^2; loose boxes keep IoU^2 from paying).
 # A concentric larger ellipse (tyre outside the rim) wins with this fraction of the best support:
 # the tyre's outer edge is often weaker (dark rubber on dark road) than the tyre/rim edge.
 OUTER_MIN_RELATIVE_SUPPORT = 0.65
@@ -634,14 +634,6 @@ def _refine_batch(geo: np.ndarray, support: np.ndarray, e: _Edges, tol: float
     if not len(geo):
         return geo, support, np.zeros(0), np.zeros(0)
     pts, grads = _edge_pixels(e)
-    # Only edge pixels near the ellipses' bounds can be inliers (fewer to test; box mode: the
-    # crop's margin drops out).
-    c, s = np.cos(geo[:, 4]), np.sin(geo[:, 4])
-    hw = np.hypot(geo[:, 2] * c, geo[:, 3] * s) + tol + 3.0
-    hh = np.hypot(geo[:, 2] * s, geo[:, 3] * c) + tol + 3.0
-    near = ((pts[:, 0] >= (geo[:, 0] - hw).min()) & (pts[:, 0] <= (geo[:, 0] + hw).max())
-            & (pts[:, 1] >= (geo[:, 1] - hh).min()) & (pts[:, 1] <= (geo[:, 1] + hh).max()))
-    pts, grads = pts[near], grads[near]
     h, w = e.edges.shape
     origin, scale = (w / 2.0, h / 2.0), max(w, h) / 2.0
     design = _design((pts[:, 0] - origin[0]) / scale, (pts[:, 1] - origin[1]) / scale)
@@ -1032,13 +1024,13 @@ def fit_wheel_ellipse_detailed(image: np.ndarray, box, params: EllipseFitParams 
         return BoxFit(None, f'no candidate fits the box (best support '
                       f'{scored.support.max():.2f})', scored.n_arcs, scored.n_candidates)
     geo, support, iou = scored.geo[usable], scored.support[usable], iou[usable]
-    prior = support * (BOX_PRIOR_FLOOR + (1.0 - BOX_PRIOR_FLOOR) * iou)
+    prior = support * iou
     top = _distinct_best(geo, prior, 64)
     top = top[_cluster(geo[top], prior[top])[:12]]
     geo, support, iou = geo[top], support[top], iou[top]
     geo, support, residual, visible = _refine_batch(geo, support, e, tol=1.5)
     iou = _bbox_iou(geo, box_work)
-    score = support * (BOX_PRIOR_FLOOR + (1.0 - BOX_PRIOR_FLOOR) * iou)
+    score = support * iou
     good = ((support >= params.min_support) & (visible >= 0.5) & (iou >= 0.3)
             & (residual <= params.max_residual))         # working-image px
     if not good.any():
