@@ -240,3 +240,23 @@ def test_box_prior_prefers_the_ellipse_that_fills_the_box():
     fitted = fit_wheel_ellipse(image, (80 - 51.5, 80 - 41.5, 80 + 51.5, 80 + 41.5))
     assert fitted is not None and ellipse_overlap(fitted.ellipse, truth) > 0.9
     assert fitted.support < 0.8
+
+
+def test_partial_edge_on_pick_is_lengthened_to_the_box():
+    from cyclist_state_ros.core import ellipse_fit
+    from cyclist_state_ros.core.ellipse import ellipse_bounding_box
+    lean = math.pi / 2 + 0.1
+    truth = Ellipse(40.0, 80.0, 60.0, 8.0, lean)
+    x0, y0, x1, y1 = ellipse_bounding_box(truth)
+    box = np.array([x0, y0, x1, y1])                     # tight around the tyre
+    # The lower 60 % of the tyre only: same width, lean and centre line, centre moved down.
+    partial = np.array([40.0 + 24.0 * math.cos(lean), 80.0 + 24.0 * math.sin(lean), 36.0, 8.0,
+                        lean])
+    grown = ellipse_fit._stretch_to_box(partial, box)
+    assert grown is not None
+    geo, span = grown
+    assert 0.55 < span < 0.7
+    assert ellipse_overlap(Ellipse(*geo), truth) > 0.95
+    # A pick that already spans the box, and a side-on one, stay as they are.
+    assert ellipse_fit._stretch_to_box(np.array([40.0, 80.0, 60.0, 8.0, lean]), box) is None
+    assert ellipse_fit._stretch_to_box(np.array([40.0, 80.0, 30.0, 20.0, lean]), box) is None

@@ -32,7 +32,9 @@ Steps, all vectorised over arcs and candidates:
    Then the box as a prior (a wheel box is tight around the tyre): a pick still clearly smaller
    than the box (a rim) grows to the concentric copy with the strongest opposite-polarity step
    across it, within the box; where no such step exists and the pick spans < 80 % of the box,
-   the known rim / tyre radius ratio of bicycle wheels scales it, at half its support.
+   the known rim / tyre radius ratio of bicycle wheels scales it, at half its support. An
+   upright edge-on pick spanning < 70 % of the box height (a leg hides the rest) is lengthened
+   along its major axis to the box's top and bottom, its support scaled by the span.
    None, with the reason, when nothing is supported well enough.
 
 Box mode (`fit_wheel_ellipse`) works on the box plus a margin, resized so that its longer side is
@@ -78,6 +80,11 @@ RIM_MAX_BOX_FILL_EDGE = 0.93
 # Least median step (gray levels / px, on the smoothed working image) across a grown copy's
 # perimeter that counts as the tyre's outer edge.
 GROW_MIN_STEP = 1.5
+# Edge-on picks (axis ratio below EDGE_ON_MAX_RATIO, major axis within EDGE_ON_MAX_LEAN rad of
+# vertical) spanning less than EDGE_ON_MIN_SPAN of the box height are lengthened to the box.
+EDGE_ON_MAX_RATIO = 0.35
+EDGE_ON_MAX_LEAN = 0.5
+EDGE_ON_MIN_SPAN = 0.7
 RIM_TO_TYRE_SCALES = (1.06, 1.45)
 RIM_TO_TYRE_RATIO = 0.87
 RIM_INFERRED_SUPPORT = 0.5
@@ -787,6 +794,32 @@ def _outer_tyre_search(row: np.ndarray, e: _Edges, n_rays: int = 72
     return geo, float(hits.mean()), rms
 
 
+def _stretch_to_box(row: np.ndarray, box: np.ndarray) -> tuple[np.ndarray, float] | None:
+    """An upright edge-on pick (axis ratio < EDGE_ON_MAX_RATIO, major axis within
+    EDGE_ON_MAX_LEAN of vertical) spanning less than EDGE_ON_MIN_SPAN of the box's height is a
+    part of the tyre (the rider's leg, the frame or a shadow hides the rest, and a thin
+    ellipse's arcs rarely reach both tips): its width, lean and centre line are kept and it is
+    lengthened along its major axis to the box's top and bottom (the box is tight around the
+    tyre). Returns (geometry, the spanned fraction, to scale the support by) or None."""
+    cx, cy, a, b, ang = (float(v) for v in row)
+    ca, sa = math.cos(ang), math.sin(ang)
+    if b >= EDGE_ON_MAX_RATIO * a or abs(sa) < math.cos(EDGE_ON_MAX_LEAN):
+        return None
+    half_height = math.hypot(a * sa, b * ca)
+    half_width = math.hypot(a * ca, b * sa)
+    box_half = 0.5 * (box[3] - box[1])
+    span = half_height / box_half
+    if span >= EDGE_ON_MIN_SPAN or not (box[0] - half_width <= cx <= box[2] + half_width):
+        return None
+    # Slide the centre along the major axis to the box's mid height; grow a until the vertical
+    # half-extent sqrt(a^2 sin^2 + b^2 cos^2) is the box's half height.
+    shift = (0.5 * (box[1] + box[3]) - cy) / sa
+    new_a = math.sqrt(max(box_half ** 2 - (b * ca) ** 2, 0.0)) / abs(sa)
+    if new_a <= a:
+        return None
+    return np.array([cx + shift * ca, cy + shift * sa, new_a, b, ang]), span
+
+
 def _fills_box(row: np.ndarray, box: np.ndarray) -> float:
     """How much of the box an ellipse spans: the larger of (bounds width / box width) and (bounds
     height / box height); 0 when its centre is off the box centre by > 15 % of the box size."""
@@ -1060,6 +1093,9 @@ def fit_wheel_ellipse_detailed(image: np.ndarray, box, params: EllipseFitParams 
         grown = _grow_to_tyre(final, e, box_work)
         if grown is not None:
             final, final_support = grown[0], final_support * grown[1]
+    stretched = _stretch_to_box(final, box_work)
+    if stretched is not None:
+        final, final_support = stretched[0], final_support * stretched[1]
     ellipse = _to_ellipse(final, scale, (cx0, cy0))
     wheel = box.wheel if isinstance(box, WheelDetection) else 0
     result = WheelEllipse(ellipse, float(final_support), float(final_residual / scale),
