@@ -728,7 +728,8 @@ def _outer_tyre_search(row: np.ndarray, e: _Edges, n_rays: int = 72
     out (dark rubber -> background), found on the smoothed image, where Canny often misses it
     (dark tyre on dark road). The ray hits are fitted (direct least squares, one trimming pass);
     the fit counts if it is concentric with the rim, 3-45 % larger, with >= OUTER_MIN_RAYS of the
-    rays within 1.5 px of it (where the road behind is darker than the tyre there is no rise). Returns (geometry, support = that ray fraction x visible, RMS residual).
+    rays within 1.5 px of it (where the road behind is darker than the tyre there is no rise).
+    Returns (geometry, support = that ray fraction x visible, RMS residual).
     """
     cx, cy, a, b, ang = (float(v) for v in row)
     h, w = e.smooth.shape
@@ -837,12 +838,15 @@ def _grow_to_tyre(row: np.ndarray, e: _Edges, box: np.ndarray
                   ) -> tuple[np.ndarray, float] | None:
     """The tyre's outer contour from a rim ellipse that fills clearly less of the wheel box than
     a tyre would (fill < RIM_MAX_BOX_FILL), or less than RIM_MAX_BOX_FILL_EDGE while brighter
-    inside than outside (a rim in a dark tyre): the concentric copy, scaled by s in [RIM_TO_TYRE_SCALES], whose perimeter has
-    the strongest one-polarity intensity step across it on the smoothed image (dark rubber ->
-    road, or the reverse), as long as it stays within the box (+ 8 %). Without such a step, and
-    only below RIM_MAX_BOX_FILL, the known rim/tyre radius ratio of bicycle wheels (~0.87) gives the scale. Returns (geometry,
-    support factor): the fraction of its perimeter with the step, or RIM_INFERRED_SUPPORT when
-    inferred from the ratio alone (so callers see a weaker ellipse)."""
+    inside than outside (a rim in a dark tyre).
+
+    Concentric copies scaled by s in RIM_TO_TYRE_SCALES (staying within the box + 8 %) are
+    scored by the median intensity step across their perimeter on the smoothed image, of the
+    polarity opposite to the pick's own edge (bright rim -> dark tyre -> lighter road); the best
+    with a median step >= GROW_MIN_STEP is the tyre. Without one, and only below
+    RIM_MAX_BOX_FILL, the typical rim / tyre radius ratio (RIM_TO_TYRE_RATIO) gives the scale.
+    Returns (geometry, support factor): the fraction of the perimeter with at least half the
+    median step, or RIM_INFERRED_SUPPORT when inferred from the ratio alone (a weaker ellipse)."""
     cx, cy, a, b, ang = (float(v) for v in row)
     fill = _fills_box(row, box)
     if fill <= 0.0:

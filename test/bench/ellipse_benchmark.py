@@ -12,7 +12,10 @@ Datasets:
   ellipse. Source `renderer`: sequences rendered by `cyclist-state synth` (ground truth through
   data/groundtruth.py); source `wheels`: core/ellipse_synth.py wheel images. Every detector gets
   the same crop (box + margin, resized as our box mode resizes it); its best-scored ellipse counts.
-  Crops are also split by view: side-on (axis ratio >= 0.3) and edge-on (< 0.3).
+  Crops are also split by view: side-on (axis ratio >= 0.3) and edge-on (< 0.3), by axis-ratio
+  band, by the renderer's visible_fraction and by the true semi-minor axis in px. Renderer
+  wheels are evaluated when visible_fraction >= --min-visible (0.5), the tyre's bounds are >= 16
+  px tall and its axis ratio >= --min-axis-ratio (0.1); the JSON records the selection.
 Scores: precision / recall / F at overlap 0.8 (area of intersection / union of the filled
 ellipses), ms per image or crop (median), as a table and optionally JSON.
 """
@@ -40,10 +43,15 @@ DETECTORS = ('ours', 'cv_findEllipses', 'cv_EdgeDrawing')
 
 
 # Buckets: (name, low inclusive, high exclusive).
-RATIO_BUCKETS = {'axis_ratio_0.0-0.1': (0.0, 0.1), 'axis_ratio_0.1-0.2': (0.1, 0.2), 'axis_ratio_0.2-0.3': (0.2, 0.3),
-                 'axis_ratio_0.3-0.6': (0.3, 0.6), 'axis_ratio_0.6-1.0': (0.6, 1.01)}
-VISIBLE_BUCKETS = {'visible_0.0-0.5': (0.0, 0.5), 'visible_0.5-0.8': (0.5, 0.8), 'visible_0.8-0.95': (0.8, 0.95),
-                   'visible_0.95-1.0': (0.95, 1.01)}
+RATIO_BUCKETS = {'axis_ratio_0.0-0.1': (0.0, 0.1), 'axis_ratio_0.1-0.2': (0.1, 0.2),
+                 'axis_ratio_0.2-0.3': (0.2, 0.3), 'axis_ratio_0.3-0.6': (0.3, 0.6),
+                 'axis_ratio_0.6-1.0': (0.6, 1.01)}
+VISIBLE_BUCKETS = {'visible_0.0-0.5': (0.0, 0.5), 'visible_0.5-0.8': (0.5, 0.8),
+                   'visible_0.8-0.95': (0.8, 0.95), 'visible_0.95-1.0': (0.95, 1.01)}
+
+# Semi-minor axis in image px: at overlap 0.8 a 2 px semi-minor axis must be right to ~0.3 px.
+SEMI_MINOR_BUCKETS = {'semi_minor_0-3px': (0.0, 3.0), 'semi_minor_3-5px': (3.0, 5.0),
+                      'semi_minor_5px+': (5.0, math.inf)}
 
 
 def _bucket(buckets: dict[str, tuple[float, float]], value: float) -> str:
@@ -204,14 +212,18 @@ def bench_synthetic(source: str, count: int, seed: int, synth_root: Path | None,
     times: dict[str, list[float]] = {name: [] for name in DETECTORS}
     cpu: dict[str, list[float]] = {name: [] for name in DETECTORS}
     # Also split by view (side-on: axis ratio >= 0.3, edge-on: < 0.3), by finer axis-ratio
-    # bands and by the renderer's visible_fraction (which misses the wheel's own rider).
+    # bands, by the renderer's visible_fraction (which misses the wheel's own rider) and by the
+    # true semi-minor axis in px.
     buckets = {bucket: {name: DetectionEvaluation() for name in DETECTORS}
-               for bucket in ('side_on', 'edge_on') + tuple(RATIO_BUCKETS) + tuple(VISIBLE_BUCKETS)}
+               for bucket in ('side_on', 'edge_on') + tuple(RATIO_BUCKETS) + tuple(VISIBLE_BUCKETS)
+               + tuple(SEMI_MINOR_BUCKETS)}
     crops = _synthetic_wheel_crops(source, count, seed, synth_root, min_visible, min_axis_ratio)
-    for image, box, truth, visible in tqdm(crops, total=count, desc=f'synthetic ({source})', unit='crop'):
+    for image, box, truth, visible in tqdm(crops, total=count, desc=f'synthetic ({source})',
+                                           unit='crop'):
         ratio = truth.semi_minor / truth.semi_major
         crop_buckets = ['side_on' if ratio >= 0.3 else 'edge_on',
-                        _bucket(RATIO_BUCKETS, ratio), _bucket(VISIBLE_BUCKETS, visible)]
+                        _bucket(RATIO_BUCKETS, ratio), _bucket(VISIBLE_BUCKETS, visible),
+                        _bucket(SEMI_MINOR_BUCKETS, truth.semi_minor)]
         gray = to_gray(image)
         start, start_cpu = time.perf_counter(), time.thread_time()
         fitted = fit_wheel_ellipse(gray, box, params)
