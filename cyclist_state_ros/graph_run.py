@@ -45,6 +45,40 @@ class RunOptions:
             raise ValueError(f'{self.record}: recording bag already exists')
 
 
+class NodeLinks:
+    """Latest matched-peer counts each node reports on /diagnostics."""
+
+    def __init__(self, node) -> None:
+        from diagnostic_msgs.msg import DiagnosticArray
+        self._node = node
+        self.counts: dict[str, dict[str, int]] = {}
+        self._sub = node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics,
+                                             20)
+
+    def _on_diagnostics(self, msg) -> None:
+        for status in msg.status:
+            name = status.name.split(':', 1)[0]
+            self.counts[name] = {kv.key: int(kv.value) for kv in status.values
+                                 if kv.key.startswith(('publishers.', 'subscribers.'))}
+
+    def connected(self, name: str, inputs: set[str], consumers: dict[str, int]) -> bool:
+        """Every input of the node that someone provides is matched; every output has at least
+        its expected consumers."""
+        counts = self.counts.get(name)
+        if counts is None:
+            return False
+        for key, value in counts.items():
+            kind, topic = key.split('.', 1)
+            if kind == 'publishers' and topic in inputs and value < 1:
+                return False
+            if kind == 'subscribers' and value < consumers.get(topic, 0):
+                return False
+        return True
+
+    def close(self) -> None:
+        self._node.destroy_subscription(self._sub)
+
+
 class GraphRun:
 
     def __init__(self, options: RunOptions) -> None:
@@ -155,20 +189,28 @@ class GraphRun:
 
     def _wait_ready(self, graph: NodeGraph, player, echo) -> bool:
         recording = 1 if self.options.record is not None else 0
+        provided = set(player.publishers_by_topic) if player is not None else set(INPUT_TOPICS)
+        provided |= set(OUTPUT_TOPICS)
+        links = NodeLinks(echo)
         checks = [('a publisher of /cyclist/collision_warnings',
                    lambda: echo.count_publishers('/cyclist/collision_warnings') >= 1)]
-        # Between the nodes: each intermediate topic has its producer and its consumer (+ recorder).
-        for topic in ('/cyclist/wheels', '/cyclist/ellipses'):
-            checks.append((f'publisher and subscriber of {topic}',
-                           lambda t=topic: echo.count_publishers(t) >= 1
-                           and echo.count_subscribers(t) >= 1 + recording))
         if player is not None:
             for topic, count in READY_SUBSCRIBERS:
                 pub = player.publishers_by_topic.get(topic)
                 if pub is not None:
                     checks.append((f'{count} subscribers on {topic}',
                                    lambda p=pub, c=count: p.get_subscription_count() >= c))
-        pending = wait_for_graph(checks, graph, self.options.ready_timeout_s)
+        # From each node's own side: every input it can get is matched, every output has its
+        # consumer (+ the recorder). Reported on /diagnostics by StageDiagnostics.
+        consumers = {topic: recording + (0 if topic == '/cyclist/states' else 1)
+                     for topic in OUTPUT_TOPICS}
+        for name in graph.nodes:
+            checks.append((f'{name} connected',
+                           lambda n=name: links.connected(n, provided, consumers)))
+        try:
+            pending = wait_for_graph(checks, graph, self.options.ready_timeout_s)
+        finally:
+            links.close()
         if pending:
             self._report_dead(graph)
             print(f'error: graph not ready: waiting for {", ".join(pending)} '

@@ -184,6 +184,17 @@ class StageDiagnostics:
                 'latency_max_ms': float(durations.max()), 'processed': self.processed,
                 'errors': sum(self.errors.values())}
 
+    def matched_counts(self) -> dict[str, int]:
+        """Matched peers per topic: 'publishers.<topic>' for each subscription of this node and
+        'subscribers.<topic>' for each publisher, so a launcher can tell the graph is connected
+        from the node's own side (DDS matching is not symmetric in time)."""
+        counts = {f'publishers.{sub.topic_name}': sub.get_publisher_count()
+                  for sub in self._node.subscriptions if sub.topic_name != '/parameter_events'}
+        counts.update({f'subscribers.{pub.topic_name}': pub.get_subscription_count()
+                       for pub in self._node.publishers
+                       if pub.topic_name not in ('/diagnostics', '/rosout', '/parameter_events')})
+        return counts
+
     def publish(self) -> None:
         summary = self.summary()
         status = DiagnosticStatus(name=f'{self._node.get_name()}: {self._stage}',
@@ -196,7 +207,7 @@ class StageDiagnostics:
         else:
             status.level, status.message = DiagnosticStatus.OK, 'ok'
         values = {**summary, **{f'errors.{k}': v for k, v in self.errors.items()},
-                  'qos_incompatibilities': bad_qos}
+                  'qos_incompatibilities': bad_qos, **self.matched_counts()}
         status.values = [KeyValue(key=k, value=f'{v:.3f}' if isinstance(v, float) else str(v))
                          for k, v in values.items()]
         self._pub.publish(DiagnosticArray(header=Header(stamp=self._node.get_clock().now().to_msg()),
