@@ -117,15 +117,17 @@ class _FixedHead(torch.nn.Module):
 def test_detector_maps_both_passes_back_to_frame_pixels():
     det = WheelDetector(model=WheelNet())
     passes = det.pass_geometry(2048, 1024)
-    assert passes[0] == (0.25, 0, 1024, 512, 256)
+    assert passes[0] == (0.5, 0, 1024, 1024, 512)
     scale, y0, y1, w_in, h_in = passes[1]
-    assert scale == 0.5 and w_in == 1024 and h_in % 32 == 0 and y0 < 0.4 * 1024 < 0.6 * 1024 < y1
+    assert scale == 0.75 and w_in == 1536 and h_in % 32 == 0 and y0 < 0.4 * 1024 < 0.6 * 1024 < y1
     # A near wheel in the base pass, a far one in the band pass.
-    det.model = _FixedHead({256: (100.0, 180.0, 40.0, 48.0), h_in: (600.0, 60.0, 10.0, 12.0)})
+    det.model = _FixedHead({512: (100.0, 180.0, 40.0, 48.0), h_in: (600.0, 60.0, 10.0, 12.0)})
     found = det.detect(np.zeros((1024, 2048, 3), np.uint8))
     boxes = sorted([d.x_min, d.y_min, d.x_max, d.y_max] for d in found)
-    np.testing.assert_allclose(boxes[0], [320, 624, 480, 816], atol=1e-3)
-    np.testing.assert_allclose(boxes[1], [1190, y0 + 108, 1210, y0 + 132], atol=1e-3)
+    np.testing.assert_allclose(boxes[0], [160, 312, 240, 408], atol=1e-3)
+    sy = h_in / (y1 - y0)  # the band's rows are resized to a whole number of 32-row blocks
+    np.testing.assert_allclose(boxes[1], [800 - 20 / 3, y0 + 54 / sy, 800 + 20 / 3, y0 + 66 / sy],
+                               atol=1e-3)
 
 
 def test_detector_settings_are_validated():

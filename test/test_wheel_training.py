@@ -214,6 +214,7 @@ def test_train_command_writes_weights_and_record(via_folder, tmp_path, monkeypat
                                                        if k not in ('augment',)}))
     out = tmp_path / 'model'
     rc = cli_main(['train', '--data', str(via_folder), '--out', str(out), '--steps', '6',
+                   '--base-scale', '1.0', '--scale-range', '0.8', '1.2',
                    '--batch', '2', '--val-fraction', '0.2', '--no-progress'])
     assert rc == 0
     summary = json.loads(capsys.readouterr().out)

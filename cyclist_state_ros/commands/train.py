@@ -38,6 +38,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--batch', type=_positive_int, default=16, help='crops per step')
     parser.add_argument('--crop', type=_crop, default=(384, 192), metavar='WxH',
                         help='training crop size in model-input pixels')
+    parser.add_argument('--scale-range', type=float, nargs=2, default=(0.3, 0.85),
+                        metavar=('LO', 'HI'),
+                        help='training crop scales: model-input px per px of a 2048 px wide frame')
+    parser.add_argument('--base-scale', type=float, default=0.5,
+                        help='the base pass scale the trained model is configured to run at '
+                             '(2048 px frame -> base-scale x 2048 px model input)')
+    parser.add_argument('--band-factor', type=float, default=1.5,
+                        help='horizon-band pass scale / base scale in the written config (<= 1: '
+                             'no band pass)')
     parser.add_argument('--lr', type=float, default=3e-3, help='peak learning rate (AdamW)')
     parser.add_argument('--seed', type=int, default=0)
     parser.add_argument('--val-fraction', type=float, default=0.1,
@@ -64,10 +73,17 @@ def run(args: argparse.Namespace) -> int:
     train_images, val_images = split_by_group(images, args.val_fraction, args.seed)
     if not train_images:
         raise ValueError(f'--val-fraction {args.val_fraction} leaves no training images')
+    lo, hi = args.scale_range
+    if not 0.02 <= lo < hi <= 4.0:
+        raise ValueError(f'--scale-range must satisfy 0.02 <= LO < HI <= 4, got {lo} {hi}')
+    if not lo <= args.base_scale <= hi:
+        raise ValueError(f'--base-scale {args.base_scale} lies outside --scale-range {lo} {hi}')
     settings = TrainSettings(steps=args.steps, batch=args.batch, lr=args.lr, seed=args.seed,
                              threads=args.threads, checkpoint_every=args.checkpoint_every,
+                             inference_sigma=args.base_scale, band_factor=args.band_factor,
                              augment=AugmentSettings(crop_width=args.crop[0],
-                                                     crop_height=args.crop[1]))
+                                                     crop_height=args.crop[1],
+                                                     sigma_min=lo, sigma_max=hi))
     n_wheels = sum(im.n_wheels for im in images)
     print(f'training on {len(train_images)} images, validating on {len(val_images)} '
           f'({n_wheels} labelled wheels in all); output {args.out}', file=sys.stderr)

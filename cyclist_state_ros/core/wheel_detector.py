@@ -39,13 +39,13 @@ class DetectorSettings:
     """Inference settings. input_scale 0 = auto (frame resized to nominal_input_width)."""
 
     input_scale: float = 0.0
-    nominal_input_width: int = 512
-    score_threshold: float = 0.35
+    nominal_input_width: int = 1024  # for a 2048 px frame: base pass at scale 0.5
+    score_threshold: float = 0.5
     max_detections: int = 64
     band_top: float = 0.36  # horizon band for the far-wheel pass, fractions of the image height
     band_bottom: float = 0.62
-    band_factor: float = 2.0  # band pass scale / base pass scale; <= 1 disables the band pass
-    small_wheel_px: float = 14.0  # box height in base-pass pixels under which the band pass decides
+    band_factor: float = 1.5  # band pass scale / base pass scale; <= 1 disables the band pass
+    small_wheel_px: float = 16.0  # box height in base-pass pixels under which the band pass decides
     front_margin: float = 0.15  # |p_front - 0.5| below this -> WHEEL_UNKNOWN
     group_tolerance: float = 0.6  # cyclist centres within this x wheel size belong together
     device: str = 'cpu'

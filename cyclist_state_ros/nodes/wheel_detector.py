@@ -42,17 +42,19 @@ class WheelDetectorNode(Node):
                              read_only=True)
         input_scale = declare_float(self, 'input_scale', 0.0, 0.0, 4.0,
                                     'frame resize factor of the base pass; 0 = auto (the frame '
-                                    'is resized to the width the model was trained for)',
+                                    'is resized to the width in the model config, 1024 px for '
+                                    'the packaged model)',
                                     read_only=True)
-        score_threshold = declare_float(self, 'score_threshold', 0.35, 0.01, 0.99,
-                                        'minimum wheel score', read_only=True)
+        score_threshold = declare_float(self, 'score_threshold', 0.0, 0.0, 0.99,
+                                        'minimum wheel score; 0 = the one in the model config '
+                                        '(chosen on validation data)', read_only=True)
         max_detections = declare_int(self, 'max_detections', 64, 1, 1000,
                                      'most wheels reported per image', read_only=True)
         horizon_band = declare_bool(self, 'horizon_band', True,
-                                    'second pass at twice the scale over the horizon band, '
+                                    'second pass at a larger scale over the horizon band, '
                                     'for far (small) wheels', read_only=True)
         threads = declare_int(self, 'num_threads', 1, 1, 16, 'torch CPU threads', read_only=True)
-        overrides = dict(input_scale=input_scale, score_threshold=score_threshold,
+        overrides = dict(input_scale=input_scale, score_threshold=score_threshold or None,
                          max_detections=max_detections, device=device, num_threads=threads)
         if not horizon_band:
             overrides['band_factor'] = 1.0

@@ -9,8 +9,8 @@ Sources (`--data` arguments):
 Real VIA labels carry no cyclist grouping, so their wheels train every head except the grouping one.
 
 Crops are taken at a random scale sigma (model-input pixels per pixel of a `reference_width`-wide
-frame; the detector's base pass runs at 512 / 2048 = 0.25 and its horizon band at 0.5), so a model
-trained here sees wheels at every size the two passes hand it.
+frame; the default detector's base pass runs at 1024 / 2048 = 0.5 and its horizon band at 0.75),
+so a model trained here sees wheels at every size the two passes hand it.
 """
 from __future__ import annotations
 
@@ -189,8 +189,8 @@ class ImageCache:
 class AugmentSettings:
     crop_width: int = 384
     crop_height: int = 192
-    sigma_min: float = 0.18  # model-input px per px of a reference_width-wide frame
-    sigma_max: float = 0.6
+    sigma_min: float = 0.3  # model-input px per px of a reference_width-wide frame
+    sigma_max: float = 0.85
     reference_width: int = 2048
     wheel_focus: float = 0.75  # probability a crop is centred near a labelled wheel
     min_visible: float = 0.5  # less visible wheels are ignored (not demanded, not penalised)

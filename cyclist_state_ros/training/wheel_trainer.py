@@ -46,7 +46,9 @@ class TrainSettings:
     threads: int = 1
     checkpoint_every: int = 500
     val_max_images: int = 300
-    inference_sigma: float = 0.25  # base-pass scale the shipped detector runs at (512 / 2048)
+    inference_sigma: float = 0.5  # base-pass scale the detector is configured for (1024 / 2048)
+    band_factor: float = 1.5  # horizon-band pass scale / base scale in the written config
+    thresholds: tuple[float, ...] = (0.3, 0.4, 0.5, 0.6, 0.7)  # score thresholds tried on val
     eval_min_height_px: float = 10.0  # in reference_width-wide frame px; smaller truths ignored
     architecture: WheelNetConfig = field(default_factory=WheelNetConfig)
     augment: AugmentSettings = field(default_factory=AugmentSettings)
@@ -330,15 +332,25 @@ def run_training(run: TrainRun, progress: bool = True) -> dict:
         interrupted = True
     save_checkpoint(checkpoint, state, s, rng)
     inference = DetectorSettings(
-        nominal_input_width=round(s.inference_sigma * s.augment.reference_width))
+        nominal_input_width=round(s.inference_sigma * s.augment.reference_width),
+        band_factor=s.band_factor)
     val = None
     if run.val_images and not interrupted:
-        detector = WheelDetector(model=copy.deepcopy(state.ema), **asdict(inference))
         images = run.val_images
         if len(images) > s.val_max_images:  # evenly spaced over sequences, deterministic
             idx = np.linspace(0, len(images) - 1, s.val_max_images).round().astype(int)
             images = [images[i] for i in idx]
-        val = evaluate_detector(detector, images, s, progress=progress)
+        # The score threshold written into the config is the one with the best validation F1.
+        by_threshold = {}
+        for threshold in s.thresholds:
+            detector = WheelDetector(model=copy.deepcopy(state.ema),
+                                     **(asdict(inference) | {'score_threshold': threshold}))
+            by_threshold[threshold] = evaluate_detector(detector, images, s, progress=progress)
+        best = max(by_threshold, key=lambda t: by_threshold[t]['f1'])
+        inference.score_threshold = best
+        val = by_threshold[best] | {'score_threshold': best,
+                                    'f1_by_threshold': {str(t): r['f1']
+                                                        for t, r in by_threshold.items()}}
         torch.set_num_threads(s.threads)
     n_wheels = sum(int(np.count_nonzero(im.visible >= s.augment.min_visible))
                    for im in run.train_images)
