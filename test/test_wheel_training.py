@@ -173,6 +173,7 @@ def test_resume_continues_exactly(via_folder, tmp_path):
                       resume=tmp_path / 'split' / 'checkpoint.pt')
     record = run_training(second, progress=False)
     assert record['steps_done'] == 8
+    assert [(r['from_step'], r['to_step']) for r in record['runs']] == [(0, 4), (4, 8)]
     a, _ = load_checkpoint(tmp_path / 'straight' / 'checkpoint.pt', settings)
     b, _ = load_checkpoint(tmp_path / 'split' / 'checkpoint.pt', settings)
     for (name, pa), pb in zip(a.model.state_dict().items(), b.model.state_dict().values()):

@@ -159,6 +159,7 @@ class TrainState:
     step: int = 0
     elapsed_s: float = 0.0
     history: list = field(default_factory=list)
+    runs: list = field(default_factory=list)  # one entry per train/resume command, in order
 
 
 def _update_ema(ema: WheelNet, model: WheelNet, decay: float) -> None:
@@ -178,7 +179,7 @@ def save_checkpoint(path: Path, state: TrainState, settings: TrainSettings,
             'state_dict': state.model.state_dict(), 'ema_state_dict': state.ema.state_dict(),
             'optimizer': state.optimizer.state_dict(), 'step': state.step,
             'elapsed_s': state.elapsed_s, 'history': state.history,
-            'settings': json.dumps(settings.to_dict()),
+            'settings': json.dumps(settings.to_dict()), 'runs': json.dumps(state.runs),
             'numpy_rng': json.dumps(rng.bit_generator.state),
             'torch_rng': torch.get_rng_state()}
     tmp = path.with_name(path.name + '.tmp')
@@ -202,6 +203,9 @@ def load_checkpoint(path: Path, settings: TrainSettings) -> tuple[TrainState, np
         state.step = int(blob['step'])
         state.elapsed_s = float(blob['elapsed_s'])
         state.history = list(blob['history'])
+        state.runs = json.loads(blob.get('runs', '[]')) or [
+            {'command': 'unrecorded (checkpoint predates run records)', 'from_step': 0,
+             'to_step': state.step}]
         rng = np.random.default_rng()
         rng.bit_generator.state = json.loads(blob['numpy_rng'])
         torch.set_rng_state(blob['torch_rng'])
@@ -320,6 +324,8 @@ def run_training(run: TrainRun, progress: bool = True) -> dict:
         state, rng = load_checkpoint(run.resume, s)
     else:
         state, rng = new_state(s), np.random.default_rng(s.seed)
+    state.runs.append({'command': run.command, 'from_step': state.step, 'to_step': None,
+                       'settings': s.to_dict()})
     sampler = CropSampler(run.train_images, s.augment)
     checkpoint = Path(run.out_dir) / CHECKPOINT_NAME
     started = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec='seconds')
@@ -330,6 +336,7 @@ def run_training(run: TrainRun, progress: bool = True) -> dict:
                     progress=progress)
     except KeyboardInterrupt:
         interrupted = True
+    state.runs[-1]['to_step'] = state.step
     save_checkpoint(checkpoint, state, s, rng)
     inference = DetectorSettings(
         nominal_input_width=round(s.inference_sigma * s.augment.reference_width),
@@ -363,7 +370,7 @@ def run_training(run: TrainRun, progress: bool = True) -> dict:
         'interrupted': interrupted, 'resumed_from': str(run.resume) if run.resume else None,
         'train_time_s': round(state.elapsed_s, 1), 'started': started,
         'finished': datetime.datetime.now(datetime.timezone.utc).isoformat(timespec='seconds'),
-        'threads': s.threads, 'settings': s.to_dict(),
+        'threads': s.threads, 'settings': s.to_dict(), 'runs': state.runs,
         'final_loss': state.history[-1] if state.history else None,
         'validation': val, 'git_commit': git_commit(Path(__file__).resolve().parents[2]),
         'torch': torch.__version__, 'python': platform.python_version(),
