@@ -260,3 +260,20 @@ def test_partial_edge_on_pick_is_lengthened_to_the_box():
     # A pick that already spans the box, and a side-on one, stay as they are.
     assert ellipse_fit._stretch_to_box(np.array([40.0, 80.0, 60.0, 8.0, lean]), box) is None
     assert ellipse_fit._stretch_to_box(np.array([40.0, 80.0, 30.0, 20.0, lean]), box) is None
+
+
+def test_ellipse_much_larger_than_the_box_is_not_taken(monkeypatch):
+    # A larger concentric dark ring (a shadow, say) 30 % outside the box: the concentric-tyre
+    # rule would take it; the box says the wheel is the inner one.
+    from cyclist_state_ros.core import ellipse_fit
+    image = np.full((200, 200), 128, np.uint8)
+    cv2.ellipse(image, (100, 100), (40, 32), 0, 0, 360, 60, 3, cv2.LINE_AA)
+    cv2.ellipse(image, (100, 100), (54, 44), 0, 0, 360, 30, 3, cv2.LINE_AA)
+    image = cv2.GaussianBlur(image, (0, 0), 1.0)
+    truth = Ellipse(100, 100, 41.5, 33.5, 0.0)
+    box = (100 - 41.5, 100 - 33.5, 100 + 41.5, 100 + 33.5)
+    fitted = fit_wheel_ellipse(image, box)
+    assert fitted is not None and ellipse_overlap(fitted.ellipse, truth) > 0.9
+    monkeypatch.setattr(ellipse_fit, 'MAX_BOX_OVERSHOOT', 10.0)
+    unbounded = fit_wheel_ellipse(image, box)
+    assert unbounded is not None and ellipse_overlap(unbounded.ellipse, truth) < 0.8

@@ -35,6 +35,7 @@ Steps, all vectorised over arcs and candidates:
    the known rim / tyre radius ratio of bicycle wheels scales it, at half its support. An
    upright edge-on pick spanning < 70 % of the box height (a leg hides the rest) is lengthened
    along its major axis to the box's top and bottom, its support scaled by the span.
+   Candidates more than 20 % wider or taller than the box are not taken.
    None, with the reason, when nothing is supported well enough.
 
 Box mode (`fit_wheel_ellipse`) works on the box plus a margin, resized so that its longer side is
@@ -61,6 +62,10 @@ _STRAIGHTNESS_MIN = 0.04          # convexity |offset| / box area below this: a 
 # Box mode ranking: support x IoU of the ellipse's bounds with the box. Detector boxes are
 # trained on tyre outer contours, so the box itself is strong evidence (renderer crops: F 0.783
 # with 0.25 + 0.75 x IoU, 0.797 with IoU, 0.780 with IoU^2; loose boxes keep IoU^2 from paying).
+# Box mode: candidates whose bounds are wider or taller than the box by more than this factor are
+# not the tyre the box was drawn around (frame, rider's leg, shadow); 1.2 still lets a box cut off
+# a sixth of the wheel. Renderer crops: F 0.805 without the cap, 0.815 with 1.2, 0.819 with 1.15.
+MAX_BOX_OVERSHOOT = 1.2
 # A concentric larger ellipse (tyre outside the rim) wins with this fraction of the best support:
 # the tyre's outer edge is often weaker (dark rubber on dark road) than the tyre/rim edge.
 OUTER_MIN_RELATIVE_SUPPORT = 0.65
@@ -1056,7 +1061,8 @@ def fit_wheel_ellipse_detailed(image: np.ndarray, box, params: EllipseFitParams 
     box_work = np.array([(x_min - cx0) * sx, (y_min - cy0) * sy,
                          (x_max - cx0) * sx, (y_max - cy0) * sy])
     iou = _bbox_iou(scored.geo, box_work)
-    usable = (scored.visible >= 0.5) & (iou >= 0.3) & (scored.support >= 0.8 * params.min_support)
+    usable = ((scored.visible >= 0.5) & (iou >= 0.3) & (scored.support >= 0.8 * params.min_support)
+              & (_box_overshoot(scored.geo, box_work) <= MAX_BOX_OVERSHOOT))
     if not usable.any():
         return BoxFit(None, f'no candidate fits the box (best support '
                       f'{scored.support.max():.2f})', scored.n_arcs, scored.n_candidates)
@@ -1069,6 +1075,7 @@ def fit_wheel_ellipse_detailed(image: np.ndarray, box, params: EllipseFitParams 
     iou = _bbox_iou(geo, box_work)
     score = support * iou
     good = ((support >= params.min_support) & (visible >= 0.5) & (iou >= 0.3)
+            & (_box_overshoot(geo, box_work) <= MAX_BOX_OVERSHOOT)
             & (residual <= params.max_residual))         # working-image px
     if not good.any():
         return BoxFit(None, f'best support {support.max():.2f} < min_support '
@@ -1124,6 +1131,15 @@ def fit_wheel_ellipses(image: np.ndarray, boxes: Sequence, params: EllipseFitPar
             fitted.detection_index = index
             out.append(fitted)
     return out
+
+
+def _box_overshoot(geo: np.ndarray, box: np.ndarray) -> np.ndarray:
+    """How much larger than the box each ellipse's bounds are: the larger of bounds width / box
+    width and bounds height / box height."""
+    c, s = np.cos(geo[:, 4]), np.sin(geo[:, 4])
+    hw = np.hypot(geo[:, 2] * c, geo[:, 3] * s)
+    hh = np.hypot(geo[:, 2] * s, geo[:, 3] * c)
+    return np.maximum(2 * hw / max(box[2] - box[0], 1e-9), 2 * hh / max(box[3] - box[1], 1e-9))
 
 
 def _bbox_iou(geo: np.ndarray, box: np.ndarray) -> np.ndarray:
