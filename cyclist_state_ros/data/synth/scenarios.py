@@ -33,6 +33,7 @@ CLEAR_MARGIN = 1.5  # m from the footprint, at all times, for non-colliding cycl
 CLEAR_HORIZON = 2.0  # s beyond the last frame over which the clear margin must also hold
 INCH = 0.0254
 MIN_COLLISION_DURATION = 1.0  # s: shorter sequences cannot hold a collision scenario
+TURN_LEAD_MIN = 2.0  # s from a turn_across cyclist's turn start to the contact
 
 
 @dataclass(frozen=True)
@@ -266,6 +267,32 @@ def _fit_collision(rng, path: CyclistPath, bike: BicycleSpec, speed: float, u_hi
     return float(fine[int(np.nanargmin(np.where(ok, np.abs(first - target), np.nan)))])
 
 
+def _fit_turn_collision(rng, path: CyclistPath, bike: BicycleSpec, speed: float, u_hint: float,
+                        straight: float, ego_motion: EgoMotion, ego: EgoVehicle,
+                        duration: float) -> float | None:
+    """A turn_across start offset u0 whose contact lies in the collision window and comes
+    >= TURN_LEAD_MIN s after the front wheel reaches the turn (path length `straight`)."""
+    lo, hi = COLLISION_WINDOW[0] * duration, COLLISION_WINDOW[1] * duration
+    target = rng.uniform(lo + 0.1 * (hi - lo), hi - 0.1 * (hi - lo))
+    best = None
+    for span, dt in ((speed * duration, 0.02), (None, 0.005)):
+        if span is None:  # fine search around the best coarse offset
+            step = offsets[1] - offsets[0]
+            offsets = best + np.linspace(-step, step, 41)
+        else:
+            offsets = u_hint + np.linspace(-span, span, 241)
+        first = _entry_times(path, bike.wheelbase, speed, offsets, ego_motion, ego, duration,
+                             dt=dt)
+        t_turn = (straight - bike.wheelbase / 2 - offsets) / speed
+        # + 10 ms: the coarse entry time may be a step late against the exact one.
+        ok = (np.isfinite(first) & (first - t_turn >= TURN_LEAD_MIN + 0.01)
+              & (first >= (lo if span is None else 0.0)) & (first <= hi))
+        if not ok.any():
+            return None
+        best = float(offsets[int(np.nanargmin(np.where(ok, np.abs(first - target), np.nan)))])
+    return best
+
+
 def _draw_cyclist(rng: np.random.Generator, role: str, road: RoadLayout, ego_motion: EgoMotion,
                   ego: EgoVehicle, duration: float) -> tuple[CyclistMotion, BicycleSpec] | None:
     """One attempt at a cyclist of the given role; None when the draw cannot meet its outcome."""
@@ -317,45 +344,55 @@ def _draw_cyclist(rng: np.random.Generator, role: str, road: RoadLayout, ego_mot
         path = _straight_path(rng, (s0, d0), math.pi, length, road)
         return CyclistMotion(path, SpeedProfile(u0=1.0, speed=speed), bike.wheelbase), bike
     if role == 'turn_across':
-        speed = float(rng.uniform(3.0, 6.0))
-        radius = float(rng.uniform(4.0, 9.0))
+        # A cyclist who turns across the car's path early enough to be acted on: the turn starts
+        # >= TURN_LEAD_MIN s before contact (the car then still >= 15 m away), at a turning
+        # speed of 3-4.5 m/s on a 7-12 m radius (lateral acceleration <= 3 m/s^2, a lean of
+        # <= 17 deg). Riders this close to the car's path who turn later are unwarnable.
+        speed = float(rng.uniform(3.0, 4.5))
+        radius = float(rng.uniform(7.0, 12.0))
         if rng.random() < 0.6:  # same direction on the right, turning left across the car's lane
-            d0 = rng.uniform(road.right_kerb + 0.5, -1.3)
+            d0 = rng.uniform(max(road.right_kerb - 0.8, -3.5), -1.6)  # lane edge, bike lane
             heading, turn = 0.0, math.radians(rng.uniform(70, 100))
+            gap = rng.uniform(12.0, 25.0)  # car front behind the turn point when it starts
         else:  # oncoming, turning (its left) across the car's lane
             d0 = rng.uniform(road.lane_width * 0.7, road.lane_width * 1.2)
             heading, turn = math.pi, math.radians(rng.uniform(70, 100))
+            gap = rng.uniform(25.0, 38.0)
         t_meet = rng.uniform(*COLLISION_WINDOW) * duration
+        lead = rng.uniform(TURN_LEAD_MIN, TURN_LEAD_MIN + 1.0)
         straight = 40.0
-        # Place the turn where the car's front will be at about t_meet.
-        s_turn = v_e * t_meet + ego.x_front
+        s_turn = v_e * (t_meet - lead) + ego.x_front + gap
         s_start = s_turn - straight * math.cos(heading)
         path = _turn_path((s_start, d0), heading, straight, radius, turn, 20.0, road)
-        u_hint = straight - speed * t_meet
-        u0 = _fit_collision(rng, path, bike, speed, u_hint, ego_motion, ego, duration)
+        u_hint = straight - bike.wheelbase / 2 - speed * (t_meet - lead)
+        u0 = _fit_turn_collision(rng, path, bike, speed, u_hint, straight, ego_motion, ego,
+                                 duration)
         if u0 is None:
             return None
         return CyclistMotion(path, SpeedProfile(u0=u0, speed=speed), bike.wheelbase), bike
     if role == 'kerb_stop':
+        # A deliberate stop at the kerb: the cyclist rides toward the road and brakes smoothly
+        # (0.8-2 m/s^2 over the last 2-4 s, from the sequence start when it is shorter), the
+        # front wheel stopping 0.5-1.0 m before the kerb edge.
         from_right = rng.random() < 0.75
         kerb = road.right_kerb if from_right else road.left_kerb
         toward = 1.0 if from_right else -1.0  # direction of d toward the road
         cross = math.radians(rng.uniform(60.0, 120.0))
         heading = cross if from_right else -cross
-        speed = float(rng.uniform(2.0, 5.0))
-        decel = float(rng.uniform(1.2, 3.0))
         t_stop = rng.uniform(0.4, 0.7) * layout
+        brake_time = min(float(rng.uniform(2.0, 4.0)), t_stop)
+        decel = float(rng.uniform(0.8, 2.0))
+        speed = decel * brake_time
+        if brake_time < 2.0 or not 1.5 <= speed <= 5.0:
+            return None
         s_stop = v_e * t_stop + rng.uniform(8.0, 25.0)
-        # Stop with the front contact 0.2-0.5 m before the kerb (on the sidewalk).
-        d_front = kerb - toward * rng.uniform(0.2, 0.5)
+        d_front = kerb - toward * rng.uniform(0.5, 1.0)
         back = 30.0
         start = (s_stop - back * math.cos(heading), d_front - back * math.sin(heading))
         path = _straight_path(rng, start, heading, back + 10.0, road, weave=False)
         stop_at = back - bike.wheelbase / 2
         brake = speed ** 2 / (2 * decel)
-        t_brake = t_stop - speed / decel
-        if t_brake < 0:
-            return None
+        t_brake = t_stop - brake_time
         u0 = stop_at - brake - speed * t_brake
         profile = SpeedProfile(u0=u0, speed=speed, stop_at=stop_at, brake_distance=brake)
         return CyclistMotion(path, profile, bike.wheelbase), bike
