@@ -216,3 +216,43 @@ def test_scene_truth_wheels_are_the_renderers_leaned_wheels():
             assert abs(w.ellipse.semi_major - e.semi_major) < 1e-6
             assert abs(w.ellipse.semi_minor - e.semi_minor) < 1e-6
     assert compared > 20
+
+
+def test_turn_across_turns_early_enough_to_warn():
+    """turn_across scenes: the turn starts >= 2 s before contact, at 3-4.5 m/s on a radius a
+    cyclist rides (lateral acceleration <= 3 m/s^2)."""
+    from cyclist_state_ros.core.camera import tdcb_default_camera
+    from cyclist_state_ros.data.synth.scenarios import TURN_LEAD_MIN, sample_scene
+    camera = tdcb_default_camera(1024, 512)
+    for seed in range(8):
+        spec = sample_scene('turn_across', seed, 60, 10.0, camera).cyclists[0]
+        t = np.linspace(0.0, spec.collision_time, 400)
+        st = spec.motion.state(t)
+        assert np.all((st['speed'] >= 3.0) & (st['speed'] <= 4.5))
+        turn_rate = np.abs(np.diff(np.unwrap(st['heading'])) / np.diff(t))
+        assert np.max(st['speed'][1:] * turn_rate) <= 3.0 + 0.3  # v * omega = v^2 / R
+        assert turn_rate.max() > 0.2  # it does turn before contact
+        t_turn = float(t[1:][np.argmax(turn_rate > 0.05)])
+        assert spec.collision_time - t_turn >= TURN_LEAD_MIN - 0.15, seed
+
+
+def test_kerb_stop_brakes_smoothly_to_a_stop_before_the_kerb():
+    from cyclist_state_ros.core.camera import tdcb_default_camera
+    from cyclist_state_ros.data.synth.geometry import world_to_road
+    from cyclist_state_ros.data.synth.scenarios import sample_scene
+    camera = tdcb_default_camera(1024, 512)
+    for seed in range(8):
+        scene = sample_scene('kerb_stop', seed, 60, 10.0, camera)
+        spec = scene.cyclists[0]
+        t = np.linspace(0.0, scene.duration, 600)
+        speed = spec.motion.state(t)['speed']
+        decel = -np.diff(speed) / np.diff(t)
+        braking = decel > 1e-6
+        assert 0.8 - 1e-6 <= decel[braking].max() <= 2.0 + 1e-6
+        stopped = t[1:][np.argmax(speed[1:] == 0.0)]
+        brake_time = stopped - t[1:][np.argmax(braking)]
+        assert speed[-1] == 0.0 and 2.0 - 0.05 <= brake_time <= 4.0 + 0.05, seed
+        _, front = spec.motion.contacts(np.array([scene.duration]))
+        _, d = world_to_road(front[:, 0], front[:, 1], scene.road.curvature)
+        kerb_gap = min(abs(d[0] - scene.road.right_kerb), abs(d[0] - scene.road.left_kerb))
+        assert 0.5 - 1e-3 <= kerb_gap <= 1.0 + 0.05, seed
