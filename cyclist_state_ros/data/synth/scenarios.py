@@ -268,12 +268,12 @@ def _fit_collision(rng, path: CyclistPath, bike: BicycleSpec, speed: float, u_hi
 
 
 def _fit_turn_collision(rng, path: CyclistPath, bike: BicycleSpec, speed: float, u_hint: float,
-                        straight: float, ego_motion: EgoMotion, ego: EgoVehicle,
+                        straight: float, lead: float, ego_motion: EgoMotion, ego: EgoVehicle,
                         duration: float) -> float | None:
     """A turn_across start offset u0 whose contact lies in the collision window and comes
-    >= TURN_LEAD_MIN s after the front wheel reaches the turn (path length `straight`)."""
+    >= TURN_LEAD_MIN s (as near `lead` s as the geometry allows) after the front wheel reaches
+    the turn (path length `straight`)."""
     lo, hi = COLLISION_WINDOW[0] * duration, COLLISION_WINDOW[1] * duration
-    target = rng.uniform(lo + 0.1 * (hi - lo), hi - 0.1 * (hi - lo))
     best = None
     for span, dt in ((speed * duration, 0.02), (None, 0.005)):
         if span is None:  # fine search around the best coarse offset
@@ -283,15 +283,14 @@ def _fit_turn_collision(rng, path: CyclistPath, bike: BicycleSpec, speed: float,
             offsets = u_hint + np.linspace(-span, span, 241)
         first = _entry_times(path, bike.wheelbase, speed, offsets, ego_motion, ego, duration,
                              dt=dt)
-        t_turn = (straight - bike.wheelbase / 2 - offsets) / speed
+        tau = first - (straight - bike.wheelbase / 2 - offsets) / speed
         # + 10 ms: the coarse entry time may be a step late against the exact one.
-        ok = (np.isfinite(first) & (first - t_turn >= TURN_LEAD_MIN + 0.01)
+        ok = (np.isfinite(first) & (tau >= TURN_LEAD_MIN + 0.01)
               & (first >= (lo if span is None else 0.0)) & (first <= hi))
         if not ok.any():
             return None
-        best = float(offsets[int(np.nanargmin(np.where(ok, np.abs(first - target), np.nan)))])
+        best = float(offsets[int(np.nanargmin(np.where(ok, np.abs(tau - lead), np.nan)))])
     return best
-
 
 def _draw_cyclist(rng: np.random.Generator, role: str, road: RoadLayout, ego_motion: EgoMotion,
                   ego: EgoVehicle, duration: float) -> tuple[CyclistMotion, BicycleSpec] | None:
@@ -365,8 +364,8 @@ def _draw_cyclist(rng: np.random.Generator, role: str, road: RoadLayout, ego_mot
         s_start = s_turn - straight * math.cos(heading)
         path = _turn_path((s_start, d0), heading, straight, radius, turn, 20.0, road)
         u_hint = straight - bike.wheelbase / 2 - speed * (t_meet - lead)
-        u0 = _fit_turn_collision(rng, path, bike, speed, u_hint, straight, ego_motion, ego,
-                                 duration)
+        u0 = _fit_turn_collision(rng, path, bike, speed, u_hint, straight, lead, ego_motion,
+                                 ego, duration)
         if u0 is None:
             return None
         return CyclistMotion(path, SpeedProfile(u0=u0, speed=speed), bike.wheelbase), bike
