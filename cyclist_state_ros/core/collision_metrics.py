@@ -28,6 +28,8 @@ HORIZONS_S = (0.0, 1.0, 2.0)
 # square of the distance) and for tracks at least this old (a new track's velocity is its prior).
 NEAR_RANGE_M = 20.0
 SETTLED_AGE_S = 1.0
+# Range buckets (m, from base_link) of the 1 s position error, reported beside the overall one.
+RANGE_BUCKETS_M = (0.0, 10.0, 20.0, 40.0, math.inf)
 
 
 @dataclass
@@ -229,6 +231,13 @@ def summarize(results: list[SequenceResult], min_lead_s: float = 1.0) -> dict:
                                                       r.position_ages.get(h, []))
                    if a >= SETTLED_AGE_S]
         out[f'position_error_{h:g}s_median_m_track_age_{SETTLED_AGE_S:g}s'] = _median(settled)
+    buckets = {}
+    errs = [(e, d) for r in results for e, d in zip(r.position_errors.get(1.0, []),
+                                                    r.position_ranges.get(1.0, []))]
+    for lo, hi in zip(RANGE_BUCKETS_M[:-1], RANGE_BUCKETS_M[1:]):
+        inside = [e for e, d in errs if lo <= d < hi]
+        buckets[f'{lo:g}-{hi:g}m'] = {'samples': len(inside), 'median_m': _median(inside)}
+    out['position_error_1s_by_range'] = buckets
     heading = [e for r in results for e in r.heading_errors_deg]
     speed = [e for r in results for e in r.speed_errors]
     ms = [m for r in results for m in r.update_ms]
