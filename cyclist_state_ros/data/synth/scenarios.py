@@ -370,16 +370,17 @@ def _draw_cyclist(rng: np.random.Generator, role: str, road: RoadLayout, ego_mot
             return None
         return CyclistMotion(path, SpeedProfile(u0=u0, speed=speed), bike.wheelbase), bike
     if role == 'kerb_stop':
-        # A deliberate stop at the kerb: the cyclist rides toward the road and brakes smoothly
-        # (0.8-2 m/s^2 over the last 2-4 s, from the sequence start when it is shorter), the
-        # front wheel stopping 0.5-1.0 m before the kerb edge.
+        # A deliberate stop at the kerb: the cyclist approaches the road already braking
+        # smoothly (0.8-2 m/s^2 over the last 2-4 s; the braking begins up to 0.5 s before the
+        # first frame, or 4 s before the stop in long sequences), the front wheel stopping
+        # 0.5-1.0 m before the kerb edge. Not a full-speed ride at the road with a late brake.
         from_right = rng.random() < 0.75
         kerb = road.right_kerb if from_right else road.left_kerb
         toward = 1.0 if from_right else -1.0  # direction of d toward the road
         cross = math.radians(rng.uniform(60.0, 120.0))
         heading = cross if from_right else -cross
         t_stop = rng.uniform(0.4, 0.7) * layout
-        brake_time = min(float(rng.uniform(2.0, 4.0)), t_stop)
+        brake_time = min(t_stop + float(rng.uniform(0.0, 0.5)), 4.0)
         decel = float(rng.uniform(0.8, 2.0))
         speed = decel * brake_time
         if brake_time < 2.0 or not 1.5 <= speed <= 5.0:
