@@ -237,6 +237,8 @@ def test_turn_across_turns_early_enough_to_warn():
 
 
 def test_kerb_stop_brakes_smoothly_to_a_stop_before_the_kerb():
+    """kerb_stop scenes: a deliberate, smooth stop (0.8-2 m/s^2 from the first frames), the
+    front wheel 0.5-1 m before the kerb; not a full-speed ride with a late brake."""
     from cyclist_state_ros.core.camera import tdcb_default_camera
     from cyclist_state_ros.data.synth.geometry import world_to_road
     from cyclist_state_ros.data.synth.scenarios import sample_scene
@@ -250,8 +252,9 @@ def test_kerb_stop_brakes_smoothly_to_a_stop_before_the_kerb():
         braking = decel > 1e-6
         assert 0.8 - 1e-6 <= decel[braking].max() <= 2.0 + 1e-6
         stopped = t[1:][np.argmax(speed[1:] == 0.0)]
-        brake_time = stopped - t[1:][np.argmax(braking)]
-        assert speed[-1] == 0.0 and 2.0 - 0.05 <= brake_time <= 4.0 + 0.05, seed
+        brake_start = t[np.argmax(braking)]
+        assert brake_start <= 0.2, seed  # already braking as it comes into view
+        assert speed[-1] == 0.0 and 2.0 - 0.05 <= stopped - brake_start <= 4.0 + 0.05, seed
         _, front = spec.motion.contacts(np.array([scene.duration]))
         _, d = world_to_road(front[:, 0], front[:, 1], scene.road.curvature)
         kerb_gap = min(abs(d[0] - scene.road.right_kerb), abs(d[0] - scene.road.left_kerb))
