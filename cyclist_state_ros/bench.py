@@ -56,7 +56,9 @@ def render_bench_frames(width: int, height: int, count: int, work_dir: Path) -> 
     cmd = [sys.executable, '-m', 'cyclist_state_ros.cli', 'synth', '--scenario', 'multi',
            '--frames', str(count), '--fps', '10', '--seed', '11', '--out', str(root),
            '--split', 'test', '--width', str(width), '--height', str(height)]
-    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
+    res = subprocess.run(cmd, capture_output=True, text=True)
+    if res.returncode != 0:
+        raise RuntimeError(f'rendering benchmark frames failed: {res.stderr[-2000:]}')
     sequence = tdcb.list_sequences(root, 'test')[0]
     frames = tdcb.list_frames(root, 'test', sequence)
     images = [tdcb.read_image(tdcb.tdcb_path(root, 'leftImg8bit', 'test', sequence, f))
@@ -85,7 +87,8 @@ def machine_description() -> str:
 
 
 def run_bench(rate_hz: float, n_frames: int, width: int = 2048, height: int = 1024,
-              warmup: int = 5, log_dir: Path | None = None, progress=None) -> BenchResult:
+              warmup: int = 5, log_dir: Path | None = None, params: Path | None = None,
+              progress=None) -> BenchResult:
     if not 0 < rate_hz <= 100:
         raise ValueError(f'--rate must be in (0, 100] Hz, got {rate_hz}')
     if n_frames < 1:
@@ -107,7 +110,7 @@ def run_bench(rate_hz: float, n_frames: int, width: int = 2048, height: int = 10
     source = render_bench_frames(width, height, min(20, n_frames + warmup), work)
     arrivals: dict[str, dict[int, float]] = {s: {} for s in STAGE_TOPICS}
     rclpy.init()
-    graph = NodeGraph(log_dir or work / 'logs')
+    graph = NodeGraph(log_dir or work / 'logs', params)
     node = rclpy.create_node('cyclist_state_bench')
     executor = MultiThreadedExecutor(num_threads=2)
     executor.add_node(node)

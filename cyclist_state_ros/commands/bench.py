@@ -10,6 +10,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--frames', type=int, default=100, help='frames to measure')
     parser.add_argument('--width', type=int, default=2048, help='image width (TDCB: 2048)')
     parser.add_argument('--height', type=int, default=1024, help='image height (TDCB: 1024)')
+    parser.add_argument('--params', type=Path, default=None, metavar='FILE',
+                        help='extra ROS parameter YAML applied to every node')
+    parser.add_argument('--log-dir', type=Path, default=None, help='where node logs go')
     parser.add_argument('--json', type=Path, default=None, metavar='OUT', help='write results')
 
 
@@ -22,7 +25,8 @@ def run(args: argparse.Namespace) -> int:
 
     with tqdm(total=args.frames, desc=f'bench {args.rate:g} Hz', unit='frame',
               disable=None) as bar:
-        result = run_bench(args.rate, args.frames, args.width, args.height, progress=bar.update)
+        result = run_bench(args.rate, args.frames, args.width, args.height,
+                           log_dir=args.log_dir, params=args.params, progress=bar.update)
     print(f'{result.frames} frames {result.width}x{result.height} at {result.rate_hz:g} Hz on '
           f'{result.machine}')
     print(f'  image stamp -> warning: median {result.latency_median_ms:.1f} ms, '
