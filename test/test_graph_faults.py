@@ -46,13 +46,22 @@ def test_corrupted_images_are_counted_and_skipped(tmp_path):
                                        RELIABLE)
         probe.node.create_subscription(DiagnosticArray, '/diagnostics', diagnostics.append, 10)
         assert probe.spin_until(lambda: pub.get_subscription_count() >= 1, 60)
-        for msg in corrupted_images().values():
+        # Good frames until one comes back: both directions are matched from then on.
+        i = 10
+        while not wheels:
+            pub.publish(frame(i))
+            i += 1
+            assert i < 400, 'no detections came back'
+            probe.spin_until(lambda: bool(wheels), 0.2)
+        # Each bad image followed by a good one: the subscription keeps only 2 (sensor-data QoS),
+        # so a burst would be dropped by DDS before the node could count it.
+        for k, msg in enumerate(corrupted_images().values()):
             pub.publish(msg)
-        good = frame(4)
-        pub.publish(good)
-        assert probe.spin_until(lambda: len(wheels) >= 1, 60)
-        assert wheels[0].header.stamp == good.header.stamp and len(wheels) == 1
-
+            good = frame(1000 + k)
+            pub.publish(good)
+            assert probe.spin_until(lambda: wheels[-1].header.stamp == good.header.stamp, 60)
+        assert all(w.header.stamp != bad.header.stamp for w in wheels
+                   for bad in corrupted_images().values())
         def errors_reported() -> bool:
             for array in diagnostics:
                 for status in array.status:
@@ -62,9 +71,9 @@ def test_corrupted_images_are_counted_and_skipped(tmp_path):
             return False
         assert probe.spin_until(errors_reported, 10)
         assert all(n.alive for n in graph.nodes.values())
+    # The warning names the problem; it is throttled, so the later two are only counted.
     log = (tmp_path / 'logs' / 'wheel_detector.log').read_text()
-    assert 'step 100 < width*channels 1536' in log
-    assert "unsupported image encoding '16UC1'" in log
+    assert 'image step 100 < width*channels 1536 for bgr8 512x256 (skipped; 1 so far)' in log
 
 
 def test_best_effort_camera_against_reliable_subscriber_is_reported(tmp_path):
