@@ -259,3 +259,28 @@ def test_kerb_stop_brakes_smoothly_to_a_stop_before_the_kerb():
         _, d = world_to_road(front[:, 0], front[:, 1], scene.road.curvature)
         kerb_gap = min(abs(d[0] - scene.road.right_kerb), abs(d[0] - scene.road.left_kerb))
         assert 0.5 - 1e-3 <= kerb_gap <= 1.0 + 0.05, seed
+
+
+def test_observed_turn_rate_warns_a_turning_cyclist_earlier():
+    """The constant-velocity Kalman carries a clear recent heading change over the horizon:
+    turn_across cyclists are warned earlier than with the turn ignored."""
+    from dataclasses import replace
+    from cyclist_state_ros.core.camera import tdcb_default_camera
+    from cyclist_state_ros.core.collision_metrics import run_sequence
+    from cyclist_state_ros.core.predictor_params import load_predictor_params
+    from cyclist_state_ros.data.collision_eval_data import scene_truth, truth_to_sequence
+    from cyclist_state_ros.data.synth.scenarios import sample_scene
+    camera = tdcb_default_camera(2048, 1024)
+    tracker_params, collision_params = load_predictor_params(None).with_filter('kalman')
+    assert collision_params.use_observed_turn_rate
+    leads = {True: [], False: []}
+    for seed in range(6):
+        truth = scene_truth(sample_scene('turn_across', seed, 60, 10.0, camera), camera)
+        seq = truth_to_sequence(truth, camera, 1.0, 0.3, np.random.default_rng(seed))
+        for use in (True, False):
+            result = run_sequence(seq, tracker_params,
+                                  replace(collision_params, use_observed_turn_rate=use))
+            (lead,) = result.lead_times.values()
+            leads[use].append(-1.0 if lead is None else lead)
+    assert sum(leads[True]) > sum(leads[False]) + 0.5, leads
+    assert min(leads[True]) >= 1.0, leads

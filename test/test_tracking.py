@@ -125,3 +125,13 @@ def test_systematic_resampling_matches_filterpy():
     expected = filterpy_resample(w)
     np.random.seed(5)
     assert np.array_equal(systematic_resample(w, SameOffset()), expected)
+
+
+def test_turn_rate_is_the_heading_slope_across_the_wrap():
+    from cyclist_state_ros.core.tracking import Track
+    track = Track(id='t', filter=None, life=None)
+    for k in range(8):  # 0.5 rad/s through +-pi
+        track.heading_history.append((0.1 * k, math.remainder(3.0 + 0.05 * k, 2 * math.pi)))
+    rate, sigma = track.turn_rate(8)
+    assert rate == pytest.approx(0.5, abs=1e-6) and sigma < 0.05
+    assert Track(id='u', filter=None, life=None).turn_rate(8) == (0.0, math.inf)

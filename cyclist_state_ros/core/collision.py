@@ -16,7 +16,8 @@ import math
 import numpy as np
 
 from cyclist_state_ros.core.ego import EgoVehicle
-from cyclist_state_ros.core.tracking import MotionSamples, Track, ct_propagate
+from cyclist_state_ros.core.tracking import (ConstantVelocityKalman, MotionSamples, Track,
+                                             ct_propagate)
 from cyclist_state_ros.core.types import (CollisionWarning, LEVEL_CAUTION, LEVEL_CRITICAL,
                                           LEVEL_NONE, LEVEL_WARNING)
 
@@ -50,6 +51,12 @@ class CollisionParams:
     accel_significance: float = 3.0   # |a| must exceed this many stds to move the mean. 0-10.
     max_observed_decel: float = 4.0   # clip of the observed deceleration, m/s^2. 0-10.
     max_observed_accel: float = 0.0   # clip of the observed acceleration, m/s^2. 0-10.
+    # A filter without a turn state (constant velocity) gets the track's recent heading change.
+    use_observed_turn_rate: bool = True
+    turn_significance: float = 3.0    # |omega| must exceed this many stds to move the mean. 0-10.
+    max_observed_turn_rate: float = 1.0  # clip of the observed turn rate, rad/s. 0-3.
+    turn_window: int = 8              # recent track headings the turn rate is fitted to. 4-8.
+    min_observed_turn_rate: float = 0.3  # slower heading changes are a weave, not a turn, rad/s.
     seed: int = 0                     # random seed of the hypotheses
 
     def __post_init__(self) -> None:
@@ -151,10 +158,22 @@ def assess(track: Track, ego: EgoVehicle, ego_speed: float, ego_yaw_rate: float,
     # users tend to yield) and a symmetric manoeuvre spread.
     accel = (a_mean + params.maneuver_accel_mean
              + rng.normal(0.0, math.hypot(params.maneuver_accel_sigma, a_sigma), n + 1))
-    turn = rng.normal(0.0, params.maneuver_turn_sigma, n + 1)
-    accel[0], turn[0] = a_mean, 0.0
-    # Row 0: the mean motion (the reported path); rows 1..n: the hypotheses.
     mean = track.filter.mean_motion()
+    # A constant-velocity filter holds no turn: a clear recent heading change carries on (and
+    # fades with turn_decay_s), its uncertainty widening the spread.
+    w_mean, w_sigma = 0.0, 0.0
+    if params.use_observed_turn_rate and isinstance(track.filter, ConstantVelocityKalman):
+        w_mean, w_sigma = track.turn_rate(params.turn_window)
+        # An unclear or slow one (a rider's weave) is ignored: carrying it, or spreading the
+        # hypotheses by its noise, would turn a rider beside the car into it.
+        if (not math.isfinite(w_sigma) or abs(w_mean) < params.turn_significance * w_sigma
+                or abs(w_mean) < params.min_observed_turn_rate):
+            w_mean, w_sigma = 0.0, 0.0
+        w_mean = float(np.clip(w_mean, -params.max_observed_turn_rate,
+                               params.max_observed_turn_rate))
+    turn = w_mean + rng.normal(0.0, math.hypot(params.maneuver_turn_sigma, w_sigma), n + 1)
+    accel[0], turn[0] = a_mean, w_mean
+    # Row 0: the mean motion (the reported path); rows 1..n: the hypotheses.
     motion = MotionSamples(*(np.concatenate([getattr(mean, k), getattr(samples, k)])
                              for k in ('xy', 'heading', 'speed', 'omega')))
     paths = predict_paths(motion, times, accel, turn, turn_decay_s=params.turn_decay_s)

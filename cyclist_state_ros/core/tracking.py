@@ -610,6 +610,10 @@ class Track:
     # (time, filtered speed) after each update: the along-track acceleration (a braking cyclist)
     # that the constant-velocity and turn models do not carry.
     speed_history: deque = field(default_factory=lambda: deque(maxlen=8))
+    # (time, heading in a frame fixed to the road: base_link heading + the ego's yaw since the
+    # track began) after each update: the turn a constant-velocity filter does not carry.
+    heading_history: deque = field(default_factory=lambda: deque(maxlen=8))
+    ego_yaw: float = 0.0  # the ego's accumulated yaw since the track began, rad
     updates: int = 1
 
     @property
@@ -622,19 +626,32 @@ class Track:
             return  # a new track's speed is still converging from its prior, not accelerating
         mean, _ = self.filter.mean_cov()
         self.speed_history.append((time, math.hypot(mean[2], mean[3])))
+        self.heading_history.append((time, self.filter.heading() + self.ego_yaw))
 
     def acceleration(self, window: int = 8, min_span_s: float = 0.3) -> tuple[float, float]:
         """Least-squares slope of the last `window` speeds and its std (0, inf when too few)."""
-        if len(self.speed_history) < 4:
+        return _slope(self.speed_history, window, min_span_s)
+
+    def turn_rate(self, window: int = 8, min_span_s: float = 0.3) -> tuple[float, float]:
+        """Least-squares slope of the last `window` (unwrapped) headings, rad/s, and its std."""
+        if len(self.heading_history) < 4:
             return 0.0, math.inf
-        t, v = np.array(self.speed_history)[-max(window, 4):].T
-        if t[-1] - t[0] < min_span_s:
-            return 0.0, math.inf
-        tc = t - t.mean()
-        slope = float(tc @ (v - v.mean()) / (tc @ tc))
-        resid = v - v.mean() - slope * tc
-        sigma = math.sqrt(max(resid @ resid / max(len(t) - 2, 1), 1e-4) / (tc @ tc))
-        return slope, sigma
+        t, h = np.array(self.heading_history)[-max(window, 4):].T
+        return _slope(list(zip(t, np.unwrap(h))), window, min_span_s)
+
+
+def _slope(history, window: int, min_span_s: float) -> tuple[float, float]:
+    """Least-squares slope of (time, value) pairs (the last `window`) and its std."""
+    if len(history) < 4:
+        return 0.0, math.inf
+    t, v = np.array(history)[-max(window, 4):].T
+    if t[-1] - t[0] < min_span_s:
+        return 0.0, math.inf
+    tc = t - t.mean()
+    slope = float(tc @ (v - v.mean()) / (tc @ tc))
+    resid = v - v.mean() - slope * tc
+    sigma = math.sqrt(max(resid @ resid / max(len(t) - 2, 1), 1e-4) / (tc @ tc))
+    return slope, sigma
 
 
 @dataclass
@@ -691,6 +708,7 @@ class CyclistTracker:
             dx, dy, dyaw = ego_displacement(speed, ego_yaw_rate, dt)
             for track in self.tracks:
                 track.filter.apply_ego_motion(dx, dy, dyaw)
+                track.ego_yaw += dyaw
                 track.filter.predict(dt)
         self.last_time = time
 
