@@ -4,6 +4,7 @@ Collision bags must reach WARNING or above before the ground-truth contact; clea
 go above CAUTION. Bags play at half speed so two loaded cores keep up deterministically.
 """
 import math
+import os
 import signal
 import subprocess
 import sys
@@ -110,3 +111,54 @@ def test_recording_of_a_killed_run_is_readable(tmp_path):
     while time.monotonic() < deadline and any(map(process_alive, children)):
         time.sleep(0.1)
     assert not [c for c in children if process_alive(c)]
+
+
+def start_run(tmp_path: Path, rate: float) -> subprocess.Popen:
+    return subprocess.Popen(CLI + ['run', '--bag', str(ROOT / 'bags' / 'crossing_collision'),
+                                   '--rate', str(rate), '--log-dir', str(tmp_path / 'logs')],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def wait_for_line(proc: subprocess.Popen, text: str, timeout: float) -> list[str]:
+    lines = []
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        line = proc.stdout.readline()
+        if not line:
+            break
+        lines.append(line)
+        if text in line:
+            return lines
+    raise AssertionError(f'{text!r} not printed; got {lines}')
+
+
+def test_ctrl_c_stops_every_process_cleanly(tmp_path):
+    proc = start_run(tmp_path, rate=0.1)
+    try:
+        wait_for_line(proc, 'graph ready', 300)
+        children = [int(p) for p in subprocess.run(['pgrep', '-P', str(proc.pid)],
+                                                    capture_output=True, text=True).stdout.split()]
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, err
+    assert 'interrupted: stopping every node' in out
+    assert len(children) == 3 and not [c for c in children if process_alive(c)]
+
+
+def test_a_node_that_dies_fails_the_run_loudly(tmp_path):
+    proc = start_run(tmp_path, rate=0.1)
+    try:
+        wait_for_line(proc, 'graph ready', 300)
+        fitter = subprocess.run(['pgrep', '-P', str(proc.pid), '-f', 'nodes.ellipse_fitter'],
+                                capture_output=True, text=True).stdout.split()
+        assert len(fitter) == 1
+        os.kill(int(fitter[0]), signal.SIGKILL)
+        out, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 1
+    assert 'error: node ellipse_fitter died (exit code -9)' in err
