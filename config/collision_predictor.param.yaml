@@ -42,6 +42,7 @@
       filter: kalman                 # tracking filter: one of kalman, kalman_ct, particle
       accel_sigma: 0.5               # white acceleration noise (m/s^2/sqrt(s)) [0.01, 10]
       turn_accel_sigma: 0.05         # white turn-rate noise (rad/s^2/sqrt(s)) [0.001, 5]
+      particle_turn_accel_sigma: 0.1   # particle filter white turn-rate noise (rad/s^2/sqrt(s)) [0.001, 5]
       init_speed_sigma: 3.0          # prior std of a new track's speed (m/s) [0.1, 20]
       max_speed: 12.0                # largest cyclist speed the particles allow (m/s) [1, 40]
       n_particles: 1000              # particle filter size [50, 20000]

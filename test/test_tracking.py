@@ -135,3 +135,27 @@ def test_turn_rate_is_the_heading_slope_across_the_wrap():
     rate, sigma = track.turn_rate(8)
     assert rate == pytest.approx(0.5, abs=1e-6) and sigma < 0.05
     assert Track(id='u', filter=None, life=None).turn_rate(8) == (0.0, math.inf)
+
+
+def test_particle_turn_noise_is_its_own_parameter():
+    """The particle filter's turn-rate spread follows particle_turn_accel_sigma, not the UKF's
+    turn_accel_sigma (a larger one there made the CT Kalman turn riders beside the car into it)."""
+    import copy
+    import dataclasses
+    scene = straight_scene((15.0, -5.0), math.pi / 2, 4.0, 5.0, duration=1.0)
+    tracker, _ = run(scene, 'particle')
+    base = tracker.tracks[0].filter
+
+    def omega_std(**changes) -> float:
+        filt = copy.deepcopy(base)
+        filt.params = dataclasses.replace(filt.params, **changes)
+        filt.rng = np.random.default_rng(3)
+        before = filt.p[:, 4].copy()
+        for _ in range(10):
+            filt.predict(0.1)
+        return float(np.std(filt.p[:, 4] - before))
+
+    quiet = omega_std(particle_turn_accel_sigma=0.01, turn_accel_sigma=2.0)
+    lively = omega_std(particle_turn_accel_sigma=0.3, turn_accel_sigma=0.01)
+    assert quiet == pytest.approx(0.01, rel=0.2)  # sigma * sqrt(1 s)
+    assert lively == pytest.approx(0.3, rel=0.2)

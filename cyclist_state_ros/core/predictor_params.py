@@ -65,6 +65,8 @@ PARAMETERS: list[ParamSpec] = [
     _p('filter', 'filter', None, None, f'tracking filter: one of {", ".join(FILTERS)}'),
     _p('filter', 'accel_sigma', 0.01, 10.0, 'white acceleration noise (m/s^2/sqrt(s))'),
     _p('filter', 'turn_accel_sigma', 0.001, 5.0, 'white turn-rate noise (rad/s^2/sqrt(s))'),
+    _p('filter', 'particle_turn_accel_sigma', 0.001, 5.0,
+       'particle filter white turn-rate noise (rad/s^2/sqrt(s))'),
     _p('filter', 'init_speed_sigma', 0.1, 20.0, "prior std of a new track's speed (m/s)"),
     _p('filter', 'max_speed', 1.0, 40.0, 'largest cyclist speed the particles allow (m/s)'),
     _p('filter', 'n_particles', 50, 20000, 'particle filter size'),

@@ -35,6 +35,9 @@ class FilterParams:
     filter: str = 'kalman'            # one of FILTERS
     accel_sigma: float = 0.5          # white acceleration noise, m/s^2 / sqrt(s). 0.01-10.
     turn_accel_sigma: float = 0.05    # CT: white turn-rate noise, rad/s^2 / sqrt(s). 0.001-5.
+    # The particle filter's own turn-rate noise: its particles pick up a turn sooner with more
+    # (the UKF's CT model, with a Gaussian omega, turns riders beside the car into it instead).
+    particle_turn_accel_sigma: float = 0.1   # rad/s^2 / sqrt(s). 0.001-5.
     init_speed_sigma: float = 3.0     # prior std of a new track's speed, m/s. 0.1-20.
     max_speed: float = 12.0           # particle prior on speed is U(0, max_speed / 2), m/s. 1-40.
     n_particles: int = 1000           # particle filter size. 50-20000.
@@ -473,7 +476,7 @@ class CoordinatedTurnParticle:
         rng = self.rng
         sd = math.sqrt(max(dt, 1e-6))
         speed_noise = rng.normal(0.0, self.params.accel_sigma * sd, n)
-        omega_noise = rng.normal(0.0, self.params.turn_accel_sigma * sd, n)
+        omega_noise = rng.normal(0.0, self.params.particle_turn_accel_sigma * sd, n)
         # Integrate the noise over the step (half at the start) so positions spread like CV's.
         speed = np.maximum(self.p[:, 3] + 0.5 * speed_noise, 0.0)
         omega = self.p[:, 4] + 0.5 * omega_noise
