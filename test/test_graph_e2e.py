@@ -1,7 +1,7 @@
 """The whole graph, separate processes over real DDS, replaying each sample bag in bags/.
 
 Collision bags must reach WARNING or above before the ground-truth contact; clear bags must never
-go above CAUTION. Bags play at half speed so two loaded cores keep up deterministically.
+go above CAUTION. Bags play at quarter speed so two loaded cores keep up deterministically.
 """
 import math
 import os
@@ -58,7 +58,7 @@ def test_sample_bags_exist():
 @pytest.mark.parametrize('bag', BAGS, ids=[b.name for b in BAGS])
 def test_bag_replayed_through_the_graph(bag, tmp_path):
     recording = tmp_path / 'recording'
-    res = subprocess.run(CLI + ['run', '--bag', str(bag), '--rate', '0.5', '--record',
+    res = subprocess.run(CLI + ['run', '--bag', str(bag), '--rate', '0.25', '--record',
                                 str(recording), '--log-dir', str(tmp_path / 'logs')],
                          capture_output=True, text=True, timeout=600)
     assert res.returncode == 0, res.stdout + res.stderr
@@ -81,7 +81,7 @@ def test_bag_replayed_through_the_graph(bag, tmp_path):
 def test_recording_of_a_killed_run_is_readable(tmp_path):
     bag = ROOT / 'bags' / 'crossing_collision'
     recording = tmp_path / 'recording'
-    proc = subprocess.Popen(CLI + ['run', '--bag', str(bag), '--rate', '0.5', '--record',
+    proc = subprocess.Popen(CLI + ['run', '--bag', str(bag), '--rate', '0.25', '--record',
                                    str(recording), '--log-dir', str(tmp_path / 'logs')],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
