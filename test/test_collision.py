@@ -284,3 +284,14 @@ def test_observed_turn_rate_warns_a_turning_cyclist_earlier():
             leads[use].append(-1.0 if lead is None else lead)
     assert sum(leads[True]) > sum(leads[False]) + 0.5, leads
     assert min(leads[True]) >= 1.0, leads
+
+
+def test_range_buckets_split_newborn_from_settled_tracks():
+    from cyclist_state_ros.core.collision_metrics import SequenceResult, summarize
+    result = SequenceResult(name='s', scenario='crossing_clear', collides=False,
+                            position_errors={0.0: [], 1.0: [3.0, 1.0, 0.2], 2.0: []},
+                            position_ranges={0.0: [], 1.0: [45.0, 50.0, 12.0], 2.0: []},
+                            position_ages={0.0: [], 1.0: [0.2, 1.5, 2.0], 2.0: []})
+    far = summarize([result])['position_error_1s_by_range']['40-infm']
+    assert far['samples'] == 2 and far['median_m'] == pytest.approx(2.0)
+    assert far['samples_track_age_1s'] == 1 and far['median_m_track_age_1s'] == pytest.approx(1.0)

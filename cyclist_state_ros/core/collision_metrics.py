@@ -232,11 +232,17 @@ def summarize(results: list[SequenceResult], min_lead_s: float = 1.0) -> dict:
                    if a >= SETTLED_AGE_S]
         out[f'position_error_{h:g}s_median_m_track_age_{SETTLED_AGE_S:g}s'] = _median(settled)
     buckets = {}
-    errs = [(e, d) for r in results for e, d in zip(r.position_errors.get(1.0, []),
-                                                    r.position_ranges.get(1.0, []))]
+    errs = [(e, d, a) for r in results
+            for e, d, a in zip(r.position_errors.get(1.0, []), r.position_ranges.get(1.0, []),
+                               r.position_ages.get(1.0, []))]
     for lo, hi in zip(RANGE_BUCKETS_M[:-1], RANGE_BUCKETS_M[1:]):
-        inside = [e for e, d in errs if lo <= d < hi]
-        buckets[f'{lo:g}-{hi:g}m'] = {'samples': len(inside), 'median_m': _median(inside)}
+        inside = [(e, a) for e, d, a in errs if lo <= d < hi]
+        settled = [e for e, a in inside if a >= SETTLED_AGE_S]
+        # Split by track age: is a bucket's error the range's or that of newborn tracks?
+        buckets[f'{lo:g}-{hi:g}m'] = {
+            'samples': len(inside), 'median_m': _median([e for e, _ in inside]),
+            f'samples_track_age_{SETTLED_AGE_S:g}s': len(settled),
+            f'median_m_track_age_{SETTLED_AGE_S:g}s': _median(settled)}
     out['position_error_1s_by_range'] = buckets
     heading = [e for r in results for e in r.heading_errors_deg]
     speed = [e for r in results for e in r.speed_errors]
