@@ -75,7 +75,7 @@
       hold_s: 0.5                    # a shown level lasts at least this long (s) [0, 5]
       p_hysteresis: 0.1              # probability slack that keeps a shown level [0, 0.5]
       ttc_hysteresis_s: 0.3          # TTC slack that keeps a shown level (s) [0, 3]
-      turn_decay_s: 1.0              # time constant of a predicted turn's fading (s) [0.1, 100]
+      turn_decay_s: 2.0              # time constant of a predicted turn's fading (s) [0.1, 100]
       use_observed_acceleration: true  # carry the track's recent speed change over the horizon
       accel_window: 5                # recent track speeds the acceleration is fitted to [4, 8]
       accel_significance: 3.0        # an observed acceleration moves the mean beyond this many stds [0, 10]
