@@ -38,6 +38,10 @@ class BenchResult:
     stages_p99: dict[str, float] = field(default_factory=dict)
     cpu_percent: dict[str, float] = field(default_factory=dict)
     machine: str = ''
+    per_frame_ms: list[float] = field(default_factory=list)  # nan: dropped
+    missing_by_stage: dict[str, int] = field(default_factory=dict)  # frames without that output
+    publish_ms_max: float = 0.0  # longest publish() of a frame by the source (blocking shows here)
+    node_diagnostics: dict[str, dict[str, str]] = field(default_factory=dict)  # last /diagnostics
 
 
 @dataclass
@@ -101,7 +105,7 @@ def run_bench(rate_hz: float, n_frames: int, width: int = 2048, height: int = 10
     from cyclist_state_msgs.msg import (CollisionWarningArray, WheelDetectionArray,
                                         WheelEllipseArray)
     from cyclist_state_ros import conversions
-    from cyclist_state_ros.nodes.common import array_to_image_msg
+    from cyclist_state_ros.nodes.common import array_to_image_msg, image_publisher_qos
     from nav_msgs.msg import Odometry
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import CameraInfo, Image
@@ -118,7 +122,8 @@ def run_bench(rate_hz: float, n_frames: int, width: int = 2048, height: int = 10
     try:
         graph.start()
         reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-        image_pub = node.create_publisher(Image, '/camera/image_raw', reliable)
+        # Like a camera driver: reliable, shallow. Each queued 6 MB frame holds shared memory.
+        image_pub = node.create_publisher(Image, '/camera/image_raw', image_publisher_qos())
         info_pub = node.create_publisher(CameraInfo, '/camera/camera_info', reliable)
         odom_pub = node.create_publisher(Odometry, '/vehicle/odometry', reliable)
         for stage, (topic, cls) in zip(STAGE_TOPICS, [
@@ -127,6 +132,13 @@ def run_bench(rate_hz: float, n_frames: int, width: int = 2048, height: int = 10
             node.create_subscription(
                 cls, topic, lambda m, s=stage: arrivals[s].setdefault(
                     conversions.stamp_to_ns(m.header.stamp), time.time()), reliable)
+        node_diagnostics: dict[str, dict[str, str]] = {}
+        from diagnostic_msgs.msg import DiagnosticArray
+        node.create_subscription(
+            DiagnosticArray, '/diagnostics',
+            lambda m: node_diagnostics.update({st.name.split(':')[0]: {kv.key: kv.value
+                                                                      for kv in st.values}
+                                               for st in m.status}), 20)
         spin_in_background(executor, stop)
         pending = wait_for_graph([
             ('2 image subscribers', lambda: image_pub.get_subscription_count() >= 2),
@@ -145,19 +157,31 @@ def run_bench(rate_hz: float, n_frames: int, width: int = 2048, height: int = 10
             return stamp
 
         period = 1.0 / rate_hz
-        for i in range(warmup):  # models warm, pipelines primed; not measured
+        # Warm-up (not measured): frames until `warmup` have come back through the whole graph,
+        # so models are warm and every link is matched in both directions.
+        returned, i = 0, 0
+        deadline = time.monotonic() + 120
+        while returned < warmup:
+            if time.monotonic() > deadline:
+                raise RuntimeError(f'no warnings came back for warm-up frames '
+                                   f'(logs in {graph.log_dir})')
             stamp = publish(i)
-            deadline = time.monotonic() + 30
-            while stamp not in arrivals['predictor'] and time.monotonic() < deadline:
+            i += 1
+            until = time.monotonic() + 1.0
+            while stamp not in arrivals['predictor'] and time.monotonic() < until:
                 time.sleep(0.01)
+            returned += stamp in arrivals['predictor']
         cpu_start = {n: _cpu_seconds(p.process.pid) for n, p in graph.nodes.items()}
         wall_start = time.monotonic()
         stamps = []
+        publish_ms: list[float] = []
         next_due = time.monotonic()
         for i in range(n_frames):
             while (delay := next_due - time.monotonic()) > 0:
                 time.sleep(delay)
+            t_pub = time.monotonic()
             stamps.append(publish(i))
+            publish_ms.append((time.monotonic() - t_pub) * 1e3)
             next_due += period
             if progress is not None:
                 progress(1)
@@ -166,6 +190,7 @@ def run_bench(rate_hz: float, n_frames: int, width: int = 2048, height: int = 10
                and not all(s in arrivals['predictor'] for s in stamps)):
             time.sleep(0.02)
         wall = time.monotonic() - wall_start
+        time.sleep(1.2)  # nodes report /diagnostics once a second: let the last report in
         cpu = {n: 100.0 * (_cpu_seconds(p.process.pid) - cpu_start[n]) / wall
                for n, p in graph.nodes.items() if p.alive}
         dead = [n.name for n in graph.dead_nodes()]
@@ -197,7 +222,11 @@ def run_bench(rate_hz: float, n_frames: int, width: int = 2048, height: int = 10
         throughput_hz=(len(done) - 1) / span if span > 0 else 0.0,
         stages={k: float(np.median(v)) for k, v in stage_ms.items()},
         stages_p99={k: float(np.percentile(v, 99)) for k, v in stage_ms.items()},
-        cpu_percent=cpu, machine=machine_description())
+        cpu_percent=cpu, machine=machine_description(),
+        publish_ms_max=float(max(publish_ms)), node_diagnostics=node_diagnostics,
+        missing_by_stage={k: sum(1 for s in stamps if s not in v) for k, v in arrivals.items()},
+        per_frame_ms=[round((arrivals['predictor'][s] - s / 1e9) * 1e3, 1)
+                      if s in arrivals['predictor'] else float('nan') for s in stamps])
 
 
 def result_dict(result: BenchResult) -> dict:

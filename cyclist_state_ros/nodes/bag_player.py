@@ -9,6 +9,7 @@ from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from cyclist_state_ros.data.bag import BagError, BagReader, message_class
+from cyclist_state_ros.nodes.common import image_publisher_qos
 
 
 @dataclass
@@ -41,7 +42,9 @@ class BagPlayer(Node):
         qos = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST,
                          reliability=ReliabilityPolicy.RELIABLE)
         self.publishers_by_topic = {
-            t: self.create_publisher(message_class(bag.topics[t], f'{bag.path} topic {t}: '), t, qos)
+            t: self.create_publisher(message_class(bag.topics[t], f'{bag.path} topic {t}: '), t,
+                                     image_publisher_qos() if bag.topics[t] == 'sensor_msgs/msg/Image'
+                                     else qos)
             for t in topics}
         self.published = 0
 

@@ -121,6 +121,16 @@ def image_qos(reliability: str, depth: int = 2) -> QoSProfile:
     return profile
 
 
+def image_publisher_qos(depth: int = 2) -> QoSProfile:
+    """How our players publish images, like a camera driver (REP-2003): reliable, shallow.
+
+    Every queued frame keeps a buffer in the Fast DDS shared-memory segment (6 MB at 2048x1024),
+    so a deep history fills the segment and stalls the publisher.
+    """
+    return QoSProfile(depth=depth, history=HistoryPolicy.KEEP_LAST,
+                      reliability=ReliabilityPolicy.RELIABLE)
+
+
 def result_qos(depth: int = 10) -> QoSProfile:
     """Publisher/subscriber QoS for our small result arrays: reliable, volatile."""
     return QoSProfile(depth=depth, history=HistoryPolicy.KEEP_LAST,
