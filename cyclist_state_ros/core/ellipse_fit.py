@@ -674,15 +674,7 @@ def _rms_distance(geo_row: np.ndarray, pts: np.ndarray) -> float:
     """RMS Sampson distance (px) of points to an ellipse."""
     if len(pts) == 0:
         return float('nan')
-    cx, cy, a, b, ang = geo_row
-    ca, sa = math.cos(ang), math.sin(ang)
-    dxp, dyp = pts[:, 0] - cx, pts[:, 1] - cy
-    uu = (ca * dxp + sa * dyp) / a
-    vv = (-sa * dxp + ca * dyp) / b
-    gx = 2 * (uu * ca / a - vv * sa / b)
-    gy = 2 * (uu * sa / a + vv * ca / b)
-    dist = np.abs(uu * uu + vv * vv - 1.0) / (np.hypot(gx, gy) + 1e-12)
-    return float(np.sqrt(np.mean(dist ** 2)))
+    return float(np.sqrt(np.mean(_point_distances(geo_row, pts) ** 2)))
 
 
 # ---------------------------------------------------------------------------------------------
