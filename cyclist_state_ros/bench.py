@@ -99,7 +99,7 @@ def run_bench(rate_hz: float, n_frames: int, width: int = 2048, height: int = 10
         raise ValueError(f'--frames must be >= 1, got {n_frames}')
     os.environ.update(graph_environment())
     import rclpy
-    from rclpy.executors import MultiThreadedExecutor
+    from rclpy.executors import SingleThreadedExecutor
     import threading
 
     from cyclist_state_msgs.msg import (CollisionWarningArray, WheelDetectionArray,
@@ -116,7 +116,7 @@ def run_bench(rate_hz: float, n_frames: int, width: int = 2048, height: int = 10
     rclpy.init()
     graph = NodeGraph(log_dir or work / 'logs', params)
     node = rclpy.create_node('cyclist_state_bench')
-    executor = MultiThreadedExecutor(num_threads=2)
+    executor = SingleThreadedExecutor()
     executor.add_node(node)
     stop = threading.Event()
     try:

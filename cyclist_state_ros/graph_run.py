@@ -91,7 +91,7 @@ class GraphRun:
         # This process joins the same shared-memory transport as the nodes.
         os.environ.update(graph_environment())
         import rclpy
-        from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+        from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
         from cyclist_state_ros.data.bag import BagReader
         from cyclist_state_ros.nodes.bag_player import BagPlayer, PlayOptions
@@ -104,7 +104,7 @@ class GraphRun:
             raise ValueError(f'{self.options.bag}: has no /camera/image_raw topic to run on')
         rclpy.init()
         graph = NodeGraph(self.log_dir, self.options.params)
-        executor = MultiThreadedExecutor(num_threads=2)
+        executor = SingleThreadedExecutor()
         nodes = []
         stop = threading.Event()
         status = 1
