@@ -10,7 +10,6 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-IMAGE_SUFFIXES = ('.png', '.jpg', '.jpeg', '.bmp', '.tif', '.tiff', '.ppm', '.pgm')
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -25,15 +24,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--json', type=Path, default=None, help='write the results here')
     parser.add_argument('--overlay', type=Path, default=None,
                         help='write each image with truth (green) and detections (red) here')
-
-
-def _image_files(folder: Path) -> list[Path]:
-    if not folder.is_dir():
-        raise FileNotFoundError(f'--images {folder}: not a folder')
-    files = sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
-    if not files:
-        raise ValueError(f'--images {folder}: no images ({", ".join(IMAGE_SUFFIXES)})')
-    return files
 
 
 def run(args: argparse.Namespace) -> int:
@@ -52,7 +42,9 @@ def run(args: argparse.Namespace) -> int:
 
     if not 0.0 < args.overlap <= 1.0:
         raise ValueError(f'--overlap {args.overlap} must be in (0, 1]')
-    images = _image_files(args.images)
+    from cyclist_state_ros.data.tdcb import list_images
+
+    images = list_images(args.images, '--images')
     if not args.gt.is_dir():
         raise FileNotFoundError(f'--gt {args.gt}: not a folder')
     boxes_by_image = None

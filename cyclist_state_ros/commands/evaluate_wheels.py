@@ -19,7 +19,6 @@ import argparse
 from dataclasses import dataclass
 from pathlib import Path
 
-IMAGE_SUFFIXES = ('.png', '.jpg', '.jpeg', '.bmp')
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -73,14 +72,14 @@ def _load_items(args: argparse.Namespace) -> list[tuple[str, Path, list[Truth]]]
         raise ValueError('give --images DIR (with --via FILE) or --synthetic ROOT')
     if not args.images.is_dir():
         raise FileNotFoundError(f'--images {args.images}: folder not found')
+    from cyclist_state_ros.data.tdcb import list_images
     from cyclist_state_ros.data.via import read_via
 
     if args.via is not None:
         labels = {name: [Truth(r.box, r.ellipse) for r in regions]
                   for name, regions in read_via(args.via).items()}
     else:
-        labels = {p.name: [] for p in sorted(args.images.iterdir())
-                  if p.suffix.lower() in IMAGE_SUFFIXES}
+        labels = {p.name: [] for p in list_images(args.images, '--images')}
     if not labels:
         raise ValueError(f'no images to evaluate ({args.via or args.images} lists none)')
     missing = [name for name in labels if not (args.images / name).is_file()]

@@ -272,6 +272,21 @@ def write_camera(path: Path, camera: CameraModel) -> None:
 
 # ---------------------------------------------------------------- images
 
+# What read_image (cv2.imread) reads; used wherever a folder of images is listed.
+IMAGE_SUFFIXES = ('.png', '.jpg', '.jpeg', '.bmp', '.tif', '.tiff', '.ppm', '.pgm')
+
+
+def list_images(folder: Path, what: str = 'image') -> list[Path]:
+    """Sorted image files of a folder; errors name the folder and what it was for."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise FileNotFoundError(f'{folder}: {what} folder not found')
+    files = sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+    if not files:
+        raise ValueError(f'{folder}: no images in the {what} folder ({", ".join(IMAGE_SUFFIXES)})')
+    return files
+
+
 def read_image(path: Path) -> np.ndarray:
     """(H, W, 3) uint8 BGR image of a leftImg8bit PNG (or any image cv2 reads)."""
     import cv2

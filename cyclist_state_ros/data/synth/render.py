@@ -32,6 +32,7 @@ from cyclist_state_ros.core.camera import CameraModel
 from cyclist_state_ros.core.ellipse import ellipse_bounding_box
 from cyclist_state_ros.core.types import Ellipse, WHEEL_FRONT, WHEEL_REAR
 from cyclist_state_ros.data.groundtruth import CyclistTruth, EgoTruth, FrameTruth, WheelTruth
+from cyclist_state_ros.data.tdcb import list_images
 from cyclist_state_ros.data.synth.bicycle import (BicyclePose, WheelCircle, bicycle_primitives,
                                                   circle_n_for, wheel_circles)
 from cyclist_state_ros.data.synth.geometry import world_to_base, world_to_road
@@ -43,7 +44,6 @@ from cyclist_state_ros.data.synth.scene import (Lighting, build_road_texture, bu
                                                 build_static_scene, car_primitives,
                                                 sample_lighting, sample_traffic)
 
-IMAGE_SUFFIXES = ('.jpg', '.jpeg', '.png', '.bmp')
 HOOD_OWNER = -3  # owner id of the ego's bonnet in the draw order
 # A contour sample counts as hidden when occluders cover at least half of its pixel: the mask is
 # drawn anti-aliased like the image, so thin tubes (mudguards, frame) hide what they visibly hide.
@@ -93,13 +93,7 @@ def sample_effects(rng: np.random.Generator, lighting: Lighting, width: int) -> 
 
 
 def load_backgrounds(folder: Path) -> list[Path]:
-    folder = Path(folder)
-    if not folder.is_dir():
-        raise FileNotFoundError(f'{folder}: backgrounds folder not found')
-    files = sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
-    if not files:
-        raise ValueError(f'{folder}: no background images ({", ".join(IMAGE_SUFFIXES)})')
-    return files
+    return list_images(folder, 'backgrounds')
 
 
 def bicycle_pose(cyclist: CyclistSpec, t: float, ego_x: float, ego_y: float, ego_yaw: float
