@@ -20,15 +20,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     for name, (module, help_text) in TARGETS.items():
         p = sub.add_parser(name, help=help_text, description=help_text)
         p.set_defaults(_target_module=module)
-        try:
-            importlib.import_module(module).add_arguments(p)
-        except ModuleNotFoundError as exc:
-            if exc.name != module:
-                raise
-            p.set_defaults(_target_missing=True)
+        importlib.import_module(module).add_arguments(p)
 
 
 def run(args: argparse.Namespace) -> int:
-    if getattr(args, '_target_missing', False):
-        raise ValueError(f'evaluate {args.target} is not available in this build')
     return importlib.import_module(args._target_module).run(args)
