@@ -4,6 +4,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -44,17 +45,31 @@ def test_echo_prints_one_line_per_level_change(tmp_path):
     write_warning_bag(bag)
     echo = subprocess.Popen(CLI + ['echo', '--duration', '60'], stdout=subprocess.PIPE,
                             text=True, env=os.environ.copy())
+    echoed: list[str] = []
+
+    def read_echo() -> None:
+        for line in echo.stdout:
+            echoed.append(line)
+
+    reader = threading.Thread(target=read_echo, daemon=True)
+    reader.start()
     try:
         play = subprocess.run(CLI + ['play', str(bag), '--rate', '4', '--wait-for',
                                      '/cyclist/collision_warnings'],
                               capture_output=True, text=True, timeout=60, env=os.environ.copy())
         assert play.returncode == 0, play.stderr
         assert 'played 20 messages' in play.stdout
+        # play waited for the acknowledgements; the echo may still be printing the last line
+        deadline = time.monotonic() + 10
+        while len([line for line in echoed if 'cyclist-1' in line]) < 4 \
+                and time.monotonic() < deadline:
+            time.sleep(0.05)
     finally:
-        time.sleep(0.5)  # let the last message reach the echo process before we stop it
         echo.send_signal(signal.SIGINT)
-        out, _ = echo.communicate(timeout=20)
-    lines = [line for line in out.splitlines() if 'cyclist-1' in line]
+        echo.wait(timeout=20)
+        reader.join(timeout=5)
+    out = ''.join(echoed)
+    lines = [line for line in echoed if 'cyclist-1' in line]
     levels = [line.split()[2] for line in lines]
     assert levels == ['CAUTION', 'WARNING', 'CRITICAL', 'WARNING'], out
     assert 'TTC  2.4 s' in lines[0] and 'distance   8.0 m' in lines[0]

@@ -34,5 +34,7 @@ def run(args: argparse.Namespace) -> int:
         with tqdm(desc=f'play {args.bag.name}', unit='msg', disable=None) as bar:
             player.play(should_stop=lambda: not rclpy.ok(),
                         on_progress=lambda _t: bar.update(1))
+        if rclpy.ok() and not player.wait_for_delivery():
+            print(f'warning: not every subscriber acknowledged the last messages of {args.bag}')
         print(f'played {player.published} messages from {args.bag}')
     return 0

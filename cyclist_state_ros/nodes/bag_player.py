@@ -5,6 +5,7 @@ from dataclasses import dataclass
 import time
 from typing import Callable
 
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -67,6 +68,15 @@ class BagPlayer(Node):
             self._play_once(should_stop, on_progress)
             if not self.options.loop or should_stop():
                 return self.published
+
+    def wait_for_delivery(self, timeout_s: float = 5.0) -> bool:
+        """Block until reliable subscribers acknowledged everything published.
+
+        Without this a player that exits right after its last publish can take the last
+        message down with it before a subscriber read it.
+        """
+        timeout = Duration(nanoseconds=int(timeout_s * 1e9))
+        return all(pub.wait_for_all_acked(timeout) for pub in self.publishers_by_topic.values())
 
     def _play_once(self, should_stop, on_progress) -> None:
         first_ns = None
