@@ -28,6 +28,7 @@ setup(
             'wheel_detector = cyclist_state_ros.nodes.wheel_detector:main',
             'ellipse_fitter = cyclist_state_ros.nodes.ellipse_fitter:main',
             'collision_predictor = cyclist_state_ros.nodes.collision_predictor:main',
+            'debug_overlay = cyclist_state_ros.nodes.debug_overlay:main',
         ],
     },
 )

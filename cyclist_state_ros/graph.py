@@ -16,6 +16,10 @@ import time
 from typing import Callable
 
 NODE_NAMES = ('wheel_detector', 'ellipse_fitter', 'collision_predictor')
+# Started only when asked for (`cyclist-state run --debug-image`).
+OPTIONAL_NODE_NAMES = ('debug_overlay',)
+# Parameter files a node loads before its own: the overlay draws with the predictor's mounting.
+SHARED_PARAM_FILES = {'debug_overlay': ('collision_predictor',)}
 
 
 def config_dir() -> Path:
@@ -110,12 +114,14 @@ class NodeGraph:
             self.start_node(name, env)
 
     def start_node(self, name: str, env: dict[str, str] | None = None) -> NodeProcess:
-        if name not in NODE_NAMES:
-            raise ValueError(f'unknown node {name!r}; nodes are {", ".join(NODE_NAMES)}')
+        if name not in NODE_NAMES + OPTIONAL_NODE_NAMES:
+            raise ValueError(f'unknown node {name!r}; nodes are '
+                             f'{", ".join(NODE_NAMES + OPTIONAL_NODE_NAMES)}')
         cmd = [sys.executable, '-m', f'cyclist_state_ros.nodes.{name}', '--ros-args']
-        default_params = config_dir() / f'{name}.param.yaml'
-        if default_params.is_file():
-            cmd += ['--params-file', str(default_params)]
+        for config in (*SHARED_PARAM_FILES.get(name, ()), name):
+            default_params = config_dir() / f'{config}.param.yaml'
+            if default_params.is_file():
+                cmd += ['--params-file', str(default_params)]
         if self.params_file is not None:
             if not Path(self.params_file).is_file():
                 raise FileNotFoundError(f'{self.params_file}: parameter file not found')

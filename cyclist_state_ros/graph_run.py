@@ -12,8 +12,8 @@ import tempfile
 import threading
 import time
 
-from cyclist_state_ros.graph import (NodeGraph, graph_environment, spin_in_background,
-                                     wait_for_graph)
+from cyclist_state_ros.graph import (NODE_NAMES, NodeGraph, graph_environment,
+                                     spin_in_background, wait_for_graph)
 
 INPUT_TOPICS = {'/camera/image_raw': 'sensor_msgs/msg/Image',
                 '/camera/camera_info': 'sensor_msgs/msg/CameraInfo',
@@ -22,8 +22,11 @@ OUTPUT_TOPICS = {'/cyclist/wheels': 'cyclist_state_msgs/msg/WheelDetectionArray'
                  '/cyclist/ellipses': 'cyclist_state_msgs/msg/WheelEllipseArray',
                  '/cyclist/states': 'cyclist_state_msgs/msg/CyclistStateArray',
                  '/cyclist/collision_warnings': 'cyclist_state_msgs/msg/CollisionWarningArray'}
-# Who must be connected before the first frame goes out: (topic, subscribers expected).
+DEBUG_IMAGE_TOPIC = '/cyclist/debug_image'
+# Who must be connected before the first frame goes out: (topic, subscribers expected), without
+# and with the debug overlay (which reads the camera too).
 READY_SUBSCRIBERS = (('/camera/image_raw', 2), ('/camera/camera_info', 1))
+OVERLAY_READY_SUBSCRIBERS = (('/camera/image_raw', 3), ('/camera/camera_info', 2))
 
 
 @dataclass
@@ -35,8 +38,16 @@ class RunOptions:
     log_dir: Path | None = None
     ready_timeout_s: float = 90.0
     drain_timeout_s: float = 10.0
+    debug_image: bool = False       # run the debug_overlay node (/cyclist/debug_image)
+    video: Path | None = None       # write the overlay to this MP4 (implies debug_image)
 
     def __post_init__(self) -> None:
+        if self.video is not None:
+            self.debug_image = True
+            if Path(self.video).suffix.lower() != '.mp4':
+                raise ValueError(f'{self.video}: --video must name an .mp4 file')
+            if not Path(self.video).parent.is_dir():
+                raise ValueError(f'{self.video}: folder {Path(self.video).parent} does not exist')
         if not self.rate > 0:
             raise ValueError(f'--rate must be > 0, got {self.rate}')
         if self.params is not None and not Path(self.params).is_file():
@@ -95,7 +106,7 @@ class GraphRun:
 
         from cyclist_state_ros.data.bag import BagReader
         from cyclist_state_ros.nodes.bag_player import BagPlayer, PlayOptions
-        from cyclist_state_ros.nodes.recorder import Recorder
+        from cyclist_state_ros.nodes.recorder import Recorder, VideoRecorder
         from cyclist_state_ros.nodes.warning_echo import WarningEcho
         from cyclist_state_ros import conversions
 
@@ -109,7 +120,7 @@ class GraphRun:
         stop = threading.Event()
         status = 1
         try:
-            graph.start()
+            graph.start(NODE_NAMES + (('debug_overlay',) if self.options.debug_image else ()))
             print(f'started {", ".join(graph.nodes)} (logs in {self.log_dir})', flush=True)
 
             def on_warnings(msg) -> None:
@@ -120,11 +131,17 @@ class GraphRun:
             recorder = None
             if self.options.record is not None:
                 topics = {**INPUT_TOPICS, **OUTPUT_TOPICS}
+                if self.options.debug_image:
+                    topics[DEBUG_IMAGE_TOPIC] = 'sensor_msgs/msg/Image'
                 if bag is not None:
                     topics.update({t: m for t, m in bag.topics.items()
                                    if t.startswith('/ground_truth/')})
                 recorder = Recorder(self.options.record, topics)
                 nodes.append(recorder)
+            video = None
+            if self.options.video is not None:
+                video = VideoRecorder(self.options.video, DEBUG_IMAGE_TOPIC)
+                nodes.append(video)
             player = None
             if bag is not None:
                 player = BagPlayer(bag, PlayOptions(rate=self.options.rate,
@@ -161,7 +178,8 @@ class GraphRun:
                 return 1
             # Let the last frames through the pipeline before judging the run.
             deadline = time.monotonic() + self.options.drain_timeout_s
-            while (self.last_warning_stamp_ns < self.last_image_stamp_ns
+            while ((self.last_warning_stamp_ns < self.last_image_stamp_ns
+                    or (video is not None and video.last_stamp_ns < self.last_image_stamp_ns))
                    and time.monotonic() < deadline and not graph.dead_nodes()):
                 time.sleep(0.05)
             if self._report_dead(graph):
@@ -181,7 +199,9 @@ class GraphRun:
                 status = 1
             executor.shutdown()
             for n in nodes:
-                if hasattr(n, 'close'):
+                if isinstance(n, VideoRecorder):
+                    print(f'wrote {n.close()} frames to {self.options.video}', flush=True)
+                elif hasattr(n, 'close'):
                     n.close()
                 n.destroy_node()
             rclpy.try_shutdown()
@@ -189,21 +209,24 @@ class GraphRun:
 
     def _wait_ready(self, graph: NodeGraph, player, echo) -> bool:
         recording = 1 if self.options.record is not None else 0
+        overlay = 1 if self.options.debug_image else 0
         provided = set(player.publishers_by_topic) if player is not None else set(INPUT_TOPICS)
         provided |= set(OUTPUT_TOPICS)
         links = NodeLinks(echo)
         checks = [('a publisher of /cyclist/collision_warnings',
                    lambda: echo.count_publishers('/cyclist/collision_warnings') >= 1)]
         if player is not None:
-            for topic, count in READY_SUBSCRIBERS:
+            for topic, count in OVERLAY_READY_SUBSCRIBERS if overlay else READY_SUBSCRIBERS:
                 pub = player.publishers_by_topic.get(topic)
                 if pub is not None:
                     checks.append((f'{count} subscribers on {topic}',
                                    lambda p=pub, c=count: p.get_subscription_count() >= c))
         # From each node's own side: every input it can get is matched, every output has its
         # consumer (+ the recorder). Reported on /diagnostics by StageDiagnostics.
-        consumers = {topic: recording + (0 if topic == '/cyclist/states' else 1)
+        consumers = {topic: recording + overlay + (0 if topic == '/cyclist/states' else 1)
                      for topic in OUTPUT_TOPICS}
+        consumers[DEBUG_IMAGE_TOPIC] = (recording + 1 if self.options.video is not None
+                                        else recording)
         for name in graph.nodes:
             checks.append((f'{name} connected',
                            lambda n=name: links.connected(n, provided, consumers)))

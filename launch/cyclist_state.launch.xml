@@ -7,6 +7,8 @@
   <arg name="camera_info_topic" default="/camera/camera_info"/>
   <arg name="odometry_topic" default="/vehicle/odometry"/>
   <arg name="device" default="cpu" description="wheel detector device: cpu or cuda"/>
+  <arg name="debug_image" default="false"
+       description="also run debug_overlay: results drawn on /cyclist/debug_image"/>
   <!-- 6 MB images between processes on one host need Fast DDS shared memory -->
   <set_env name="FASTRTPS_DEFAULT_PROFILES_FILE"
            value="$(find-pkg-share cyclist_state_ros)/config/fastdds_shm.xml"/>
@@ -29,5 +31,15 @@
     <param from="$(var params_file)"/>
     <param name="camera_info_topic" value="$(var camera_info_topic)"/>
     <param name="odometry_topic" value="$(var odometry_topic)"/>
+  </node>
+
+  <!-- Draws with the predictor's camera mounting: its parameter file comes first. -->
+  <node pkg="cyclist_state_ros" exec="debug_overlay" name="debug_overlay" output="screen"
+        if="$(var debug_image)">
+    <param from="$(find-pkg-share cyclist_state_ros)/config/collision_predictor.param.yaml"/>
+    <param from="$(find-pkg-share cyclist_state_ros)/config/debug_overlay.param.yaml"/>
+    <param from="$(var params_file)"/>
+    <param name="image_topic" value="$(var image_topic)"/>
+    <param name="camera_info_topic" value="$(var camera_info_topic)"/>
   </node>
 </launch>

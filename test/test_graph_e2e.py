@@ -162,3 +162,33 @@ def test_a_node_that_dies_fails_the_run_loudly(tmp_path):
             proc.kill()
     assert proc.returncode == 1
     assert 'error: node ellipse_fitter died (exit code -9)' in err
+
+
+def test_debug_overlay_is_published_recorded_and_written_as_video(tmp_path):
+    import cv2
+    import numpy as np
+    bag = ROOT / 'bags' / 'crossing_collision'
+    recording, video = tmp_path / 'recording', tmp_path / 'overlay.mp4'
+    res = subprocess.run(CLI + ['run', '--bag', str(bag), '--rate', '0.5', '--record',
+                                str(recording), '--video', str(video), '--log-dir',
+                                str(tmp_path / 'logs')],
+                         capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stdout + res.stderr
+    assert 'debug_overlay' in res.stdout.splitlines()[0]
+    images = {m.log_time_ns: m for m in BagReader(bag).messages(['/camera/image_raw'])}
+    overlays = [m.decode() for m in BagReader(recording).messages(['/cyclist/debug_image'])]
+    assert len(overlays) >= 0.9 * len(images), f'{len(overlays)} overlays for {len(images)}'
+    image_stamps = {conversions.stamp_to_ns(m.decode().header.stamp) for m in images.values()}
+    assert {conversions.stamp_to_ns(o.header.stamp) for o in overlays} <= image_stamps
+    assert (overlays[0].width, overlays[0].height, overlays[0].encoding) == (512, 256, 'bgr8')
+    capture = cv2.VideoCapture(str(video))
+    # Skipped frames are filled, so the video spans the bag at its own 10 Hz.
+    assert capture.get(cv2.CAP_PROP_FPS) == 10.0
+    assert 0.9 * len(images) <= capture.get(cv2.CAP_PROP_FRAME_COUNT) <= len(images)
+    frames = []
+    while (frame := capture.read())[0]:
+        frames.append(frame[1])
+    # The collision is CRITICAL before contact: those frames have the red border.
+    red = [bool((np.abs(f[2:-2, 1].astype(int) - (0, 0, 255)).sum(axis=1) < 90).mean() > 0.8)
+           for f in frames]
+    assert any(red[len(red) // 2:]) and not red[0], red

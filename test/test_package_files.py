@@ -7,8 +7,10 @@ from pathlib import Path
 
 import yaml
 
+from cyclist_state_ros.graph import NODE_NAMES, OPTIONAL_NODE_NAMES
+
 ROOT = Path(__file__).resolve().parents[1]
-NODES = ('wheel_detector', 'ellipse_fitter', 'collision_predictor')
+NODES = NODE_NAMES + OPTIONAL_NODE_NAMES
 
 
 def console_scripts() -> dict[str, str]:

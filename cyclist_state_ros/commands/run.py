@@ -23,6 +23,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='extra ROS parameter YAML applied to every node')
     parser.add_argument('--log-dir', type=Path, default=None,
                         help='where node logs go (default: a temporary folder)')
+    parser.add_argument('--debug-image', action='store_true',
+                        help='also run debug_overlay: wheels, paths and warnings drawn on '
+                             '/cyclist/debug_image (recorded with --record)')
+    parser.add_argument('--video', type=Path, default=None, metavar='OUT.mp4',
+                        help='write the debug overlay to this MP4 (implies --debug-image)')
     parser.add_argument('--ready-timeout', type=float, default=90.0,
                         help='seconds to wait for every node to connect')
 
@@ -32,5 +37,6 @@ def run(args: argparse.Namespace) -> int:
 
     bag = None if args.live else (args.bag or bags_dir() / DEFAULT_BAG)
     options = RunOptions(bag=bag, rate=args.rate, record=args.record, params=args.params,
-                         log_dir=args.log_dir, ready_timeout_s=args.ready_timeout)
+                         log_dir=args.log_dir, ready_timeout_s=args.ready_timeout,
+                         debug_image=args.debug_image, video=args.video)
     return GraphRun(options).execute()

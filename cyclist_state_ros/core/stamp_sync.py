@@ -86,3 +86,46 @@ class ApproximateStampSync(Generic[A, B]):
     def clear(self) -> None:
         for queue in self._queues:
             queue.clear()
+
+
+class ExactStampJoin:
+    """Joins N streams whose items carry the same stamp (outputs copy their image's header).
+
+    add() returns the complete tuple (stream order) once every stream has an item with that
+    stamp; the stamps older than a completed one are dropped as stale (a frame some stage
+    skipped never completes). At most queue_size stamps wait; the oldest is evicted beyond that.
+    """
+
+    def __init__(self, streams: int, queue_size: int = 10) -> None:
+        if streams < 2:
+            raise ValueError(f'streams must be >= 2, got {streams}')
+        if queue_size < 1:
+            raise ValueError(f'queue_size must be >= 1, got {queue_size}')
+        self.streams = int(streams)
+        self.queue_size = int(queue_size)
+        self.completed = 0
+        self.dropped = 0  # stamps evicted or gone stale before they completed
+        self._pending: dict[int, list] = {}
+
+    def add(self, stream: int, stamp_ns: int, item) -> tuple | None:
+        if not 0 <= stream < self.streams:
+            raise ValueError(f'stream must be in [0, {self.streams - 1}], got {stream}')
+        stamp_ns = int(stamp_ns)
+        slots = self._pending.setdefault(stamp_ns, [None] * self.streams)
+        slots[stream] = (item,)  # wrapped: None is a valid item
+        if all(slot is not None for slot in slots):
+            del self._pending[stamp_ns]
+            stale = [s for s in self._pending if s < stamp_ns]
+            for s in stale:
+                del self._pending[s]
+            self.dropped += len(stale)
+            self.completed += 1
+            return tuple(slot[0] for slot in slots)
+        while len(self._pending) > self.queue_size:
+            del self._pending[min(self._pending)]
+            self.dropped += 1
+        return None
+
+    def pending(self) -> int:
+        """Stamps waiting for a stream."""
+        return len(self._pending)

@@ -19,6 +19,8 @@ from rclpy.qos import (HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile
 from sensor_msgs.msg import Image
 from std_msgs.msg import Header
 
+from cyclist_state_ros.core.camera import tdcb_default_camera
+
 IMAGE_ENCODINGS = {'bgr8': 3, 'rgb8': 3, 'mono8': 1}
 
 
@@ -103,6 +105,21 @@ def declare_bool(node: Node, name: str, default: bool, description: str,
                  read_only: bool = False) -> bool:
     descriptor = ParameterDescriptor(description=description, read_only=read_only)
     return bool(node.declare_parameter(name, bool(default), descriptor).value)
+
+
+def declare_camera_mounting(node: Node) -> dict[str, float]:
+    """camera.{x,y,z,yaw,pitch,roll}: where the camera sits in base_link (TDCB left camera by
+    default), as keyword arguments of conversions.camera_info_to_camera."""
+    mount = tdcb_default_camera()
+    return {
+        'x': declare_float(node, 'camera.x', mount.x, -5.0, 10.0, 'camera x in base_link (m)'),
+        'y': declare_float(node, 'camera.y', mount.y, -3.0, 3.0, 'camera y in base_link (m)'),
+        'z': declare_float(node, 'camera.z', mount.z, 0.2, 5.0, 'camera height (m)'),
+        'yaw': declare_float(node, 'camera.yaw', mount.yaw, -0.5, 0.5,
+                             'camera yaw, positive turns left (rad)'),
+        'pitch': declare_float(node, 'camera.pitch', mount.pitch, -0.5, 0.5,
+                               'camera pitch, positive looks down (rad)'),
+        'roll': declare_float(node, 'camera.roll', mount.roll, -0.5, 0.5, 'camera roll (rad)')}
 
 
 # --- QoS ------------------------------------------------------------------------------------

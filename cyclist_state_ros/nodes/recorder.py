@@ -1,4 +1,5 @@
-"""recorder: subscribe to topics as raw CDR and write them to an MCAP bag as they arrive.
+"""recorder: subscribe to topics as raw CDR and write them to an MCAP bag as they arrive; and
+the video recorder, writing the debug overlay to an MP4.
 
 The bag stays readable if the process is killed (see cyclist_state_ros.data.bag).
 """
@@ -7,10 +8,15 @@ from __future__ import annotations
 from pathlib import Path
 import threading
 
+import cv2
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import Image
 
+from cyclist_state_ros import conversions
 from cyclist_state_ros.data.bag import BagWriter, message_class
+from cyclist_state_ros.data.video import StampedVideoWriter
+from cyclist_state_ros.nodes.common import image_msg_to_array, image_qos
 
 
 class Recorder(Node):
@@ -35,3 +41,35 @@ class Recorder(Node):
     def close(self) -> None:
         with self._lock:
             self.writer.close()
+
+
+class VideoRecorder(Node):
+    """Writes an image topic (the debug overlay) to an MP4 at the stream's own rate."""
+
+    def __init__(self, out: Path, topic: str = '/cyclist/debug_image',
+                 node_name: str = 'video_recorder') -> None:
+        super().__init__(node_name)
+        self.video = StampedVideoWriter(out)
+        self.topic = topic
+        self.last_stamp_ns = -1
+        self.errors = 0
+        self._lock = threading.Lock()
+        self.create_subscription(Image, topic, self._on_image, image_qos('best_effort'))
+
+    def _on_image(self, msg: Image) -> None:
+        stamp_ns = conversions.stamp_to_ns(msg.header.stamp)
+        try:
+            frame = image_msg_to_array(msg)
+            if frame.ndim == 2:
+                frame = cv2.cvtColor(frame, cv2.COLOR_GRAY2BGR)
+            with self._lock:
+                self.video.add(stamp_ns, frame)
+        except ValueError as exc:  # ImageFormatError, VideoError: never out of a callback
+            self.errors += 1
+            self.get_logger().warning(f'{self.topic} frame at {stamp_ns * 1e-9:.3f} not '
+                                      f'written: {exc}', throttle_duration_sec=2.0)
+        self.last_stamp_ns = max(self.last_stamp_ns, stamp_ns)
+
+    def close(self) -> int:
+        with self._lock:
+            return self.video.close()

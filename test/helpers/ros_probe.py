@@ -43,3 +43,11 @@ class RosProbe:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def reported_errors(diagnostics: list, node_name: str, kind: str) -> int:
+    """Highest errors.<kind> count a node reported in the /diagnostics arrays received."""
+    values = [int(kv.value) for array in diagnostics for status in array.status
+              if status.name.startswith(f'{node_name}:') for kv in status.values
+              if kv.key == f'errors.{kind}']
+    return max(values, default=0)
