@@ -124,10 +124,12 @@ def test_detector_maps_both_passes_back_to_frame_pixels():
     det.model = _FixedHead({512: (100.0, 180.0, 40.0, 48.0), h_in: (600.0, 60.0, 10.0, 12.0)})
     found = det.detect(np.zeros((1024, 2048, 3), np.uint8))
     boxes = sorted([d.x_min, d.y_min, d.x_max, d.y_max] for d in found)
-    np.testing.assert_allclose(boxes[0], [160, 312, 240, 408], atol=1e-3)
+    # Pixel-index coordinates: input pixel i's centre lies at frame (i + 0.5) / scale - 0.5.
+    np.testing.assert_allclose(boxes[0], np.array([160, 312, 240, 408]) + 0.5, atol=1e-3)
     sy = h_in / (y1 - y0)  # the band's rows are resized to a whole number of 32-row blocks
-    np.testing.assert_allclose(boxes[1], [800 - 20 / 3, y0 + 54 / sy, 800 + 20 / 3, y0 + 66 / sy],
-                               atol=1e-3)
+    to_y = lambda v: y0 + (v + 0.5) / sy - 0.5  # noqa: E731
+    to_x = lambda v: (v + 0.5) / 0.75 - 0.5  # noqa: E731
+    np.testing.assert_allclose(boxes[1], [to_x(595), to_y(54), to_x(605), to_y(66)], atol=1e-3)
 
 
 def test_detector_settings_are_validated():

@@ -134,6 +134,37 @@ def test_crops_keep_labels_on_the_wheels(via_folder):
     assert checked > 10
 
 
+@pytest.mark.parametrize('flip, sigma', [(0.0, 1.0), (1.0, 1.0), (0.0, 0.45), (1.0, 0.45),
+                                          (1.0, 1.7)])
+def test_crop_labels_stay_centred_on_thin_wheels(tmp_path, flip, sigma):
+    """An edge-on wheel is 1-3 px wide: labels (pixel-index coordinates, like the ground truth)
+    must follow the pixels through scaling and mirroring to a small fraction of a pixel."""
+    from cyclist_state_ros.training.wheel_data import LabelledImage
+
+    img = np.zeros((128, 256, 3), np.uint8)
+    img[54:74, 100:104] = 255  # columns 100..103: box x 100..103 in index coordinates
+    path = tmp_path / 'stripe.png'
+    cv2.imwrite(str(path), img)
+    image = LabelledImage(path, 'stripe', np.array([[100.0, 54.0, 103.0, 73.0]]),
+                          np.array([WHEEL_FRONT]), np.full((1, 2), np.nan), np.ones(1))
+    settings = AugmentSettings(crop_width=128, crop_height=64, reference_width=256,
+                               sigma_min=sigma, sigma_max=sigma, wheel_focus=1.0, flip=flip,
+                               color=0.0, haze=0.0, gray=0.0, blur=0.0, noise=0.0, jpeg=0.0)
+    sampler = CropSampler([image], settings)
+    rng = np.random.default_rng(1)
+    checked = 0
+    for _ in range(20):
+        crop, labels = sampler.sample(rng)
+        box = labels.boxes[0]
+        if labels.ignore[0] or box[0] < 2 or box[2] > crop.shape[1] - 3:
+            continue
+        row = crop[int(box[1] + box[3]) // 2].astype(float).sum(axis=1)
+        centroid = float((row * np.arange(len(row))).sum() / row.sum())
+        assert abs(centroid - (box[0] + box[2]) / 2) < 0.1, (centroid, box)
+        checked += 1
+    assert checked >= 5
+
+
 def _fixed_batch(images, settings, seed=5):
     sampler = CropSampler(images, settings.augment)
     rng = np.random.default_rng(seed)

@@ -108,6 +108,21 @@ def resize_for_model(image: np.ndarray, width: int, height: int) -> np.ndarray:
                       interpolation=cv2.INTER_AREA if shrink else cv2.INTER_LINEAR)
 
 
+def rescale_pixel_coords(coords: np.ndarray, scale_x: float, scale_y: float,
+                         origin_x: float = 0.0, origin_y: float = 0.0) -> np.ndarray:
+    """Pixel-index coordinates (pixel i's centre at i: the ground truth's and cv2 drawing's
+    convention) of image A -> those of image B, where B's continuous coordinates (pixel i spans
+    [i, i + 1): cv2.resize's convention) are (A's - origin) * scale. coords: (..., 2k) as x, y pairs.
+    Scaling index coordinates directly would shift them by (scale - 1) / 2 px."""
+    coords = np.asarray(coords, dtype=float)
+    if coords.shape[-1] % 2:
+        raise ValueError(f'coords must hold x, y pairs in the last axis, got shape {coords.shape}')
+    reps = coords.shape[-1] // 2
+    scale = np.tile([scale_x, scale_y], reps)
+    origin = np.tile([origin_x, origin_y], reps)
+    return (coords + 0.5 - origin) * scale - 0.5
+
+
 def pad_to_multiple(image: np.ndarray, multiple: int) -> np.ndarray:
     h, w = image.shape[:2]
     ph, pw = (-h) % multiple, (-w) % multiple
@@ -138,9 +153,9 @@ class RawDetections:
 
     def to_frame(self, sx: float, sy: float, y0: float) -> 'RawDetections':
         """Map pass-input pixels back to the frame (input = frame * (sx, sy) after a y0 row crop)."""
-        return RawDetections(self.boxes / np.array([sx, sy, sx, sy]) + np.array([0.0, y0, 0.0, y0]),
-                             self.scores, self.p_front,
-                             self.group_centers / np.array([sx, sy]) + np.array([0.0, y0]))
+        back = dict(scale_x=1.0 / sx, scale_y=1.0 / sy, origin_y=-y0 * sy)
+        return RawDetections(rescale_pixel_coords(self.boxes, **back), self.scores, self.p_front,
+                             rescale_pixel_coords(self.group_centers, **back))
 
     def select(self, mask: np.ndarray) -> 'RawDetections':
         return RawDetections(self.boxes[mask], self.scores[mask], self.p_front[mask],

@@ -22,7 +22,7 @@ import cv2
 import numpy as np
 
 from cyclist_state_ros.core.ellipse import ellipse_bounding_box
-from cyclist_state_ros.core.wheel_detector import resize_for_model
+from cyclist_state_ros.core.wheel_detector import rescale_pixel_coords, resize_for_model
 from cyclist_state_ros.data.groundtruth import read_ground_truth
 from cyclist_state_ros.training.wheel_targets import CropLabels
 
@@ -297,13 +297,17 @@ class CropSampler:
         pw, ph = min(out_w, cw - ox), min(out_h, ch - oy)
         crop[oy:oy + ph, ox:ox + pw] = resized[:ph, :pw]
         ax, ay = sx0 / factor - ox / fx, sy0 / factor - oy / fy  # image coordinate of crop (0, 0)
-        boxes = (item.boxes - np.array([ax, ay, ax, ay])) * np.array([fx, fy, fx, fy])
-        centers = (item.group_centers - np.array([ax, ay])) * np.array([fx, fy])
+        # Labels are pixel-index coordinates (see rescale_pixel_coords): a sub-pixel error here
+        # is a large IoU error on the 1-3 px wide boxes of edge-on wheels.
+        boxes = rescale_pixel_coords(item.boxes, fx, fy, ax, ay)
+        centers = rescale_pixel_coords(item.group_centers, fx, fy, ax, ay)
         if rng.random() < s.flip:
-            # A mirrored bicycle still rides toward its front wheel: labels stay, x mirrors.
+            # A mirrored bicycle still rides toward its front wheel: labels stay, x mirrors
+            # (pixel index i -> cw - 1 - i).
             crop = crop[:, ::-1]
-            boxes = np.stack([cw - boxes[:, 2], boxes[:, 1], cw - boxes[:, 0], boxes[:, 3]], axis=1)
-            centers = np.stack([cw - centers[:, 0], centers[:, 1]], axis=1)
+            boxes = np.stack([cw - 1 - boxes[:, 2], boxes[:, 1], cw - 1 - boxes[:, 0],
+                              boxes[:, 3]], axis=1)
+            centers = np.stack([cw - 1 - centers[:, 0], centers[:, 1]], axis=1)
         crop = _degrade(_color_jitter(np.ascontiguousarray(crop), rng, s), rng, s)
         labels = self._crop_labels(item, boxes, centers, cw, ch)
         return cv2.cvtColor(crop, cv2.COLOR_BGR2RGB), labels

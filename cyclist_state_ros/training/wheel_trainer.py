@@ -206,6 +206,10 @@ def load_checkpoint(path: Path, settings: TrainSettings) -> tuple[TrainState, np
         state.runs = json.loads(blob.get('runs', '[]')) or [
             {'command': 'unrecorded (checkpoint predates run records)', 'from_step': 0,
              'to_step': state.step}]
+        if state.runs and state.runs[-1].get('to_step') is None:
+            # That run was killed without a clean stop: it got as far as this periodic checkpoint.
+            state.runs[-1]['to_step'] = state.step
+            state.runs[-1]['ended'] = 'killed; continued from its last periodic checkpoint'
         rng = np.random.default_rng()
         rng.bit_generator.state = json.loads(blob['numpy_rng'])
         torch.set_rng_state(blob['torch_rng'])
