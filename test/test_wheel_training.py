@@ -211,6 +211,19 @@ def test_resume_continues_exactly(via_folder, tmp_path):
         assert torch.allclose(pa.float(), pb.float(), atol=1e-5), name
 
 
+def test_a_killed_run_is_recorded_up_to_its_last_checkpoint(via_folder, tmp_path):
+    from cyclist_state_ros.training.wheel_trainer import save_checkpoint
+
+    settings = small_settings(steps=4)
+    state = new_state(settings)
+    state.step = 3
+    # What a periodic checkpoint of a run that was then killed (SIGKILL, power loss) holds.
+    state.runs = [{'command': 'cyclist-state train ...', 'from_step': 0, 'to_step': None}]
+    save_checkpoint(tmp_path / 'checkpoint.pt', state, settings, np.random.default_rng(0))
+    loaded, _ = load_checkpoint(tmp_path / 'checkpoint.pt', settings)
+    assert loaded.runs[-1]['to_step'] == 3 and 'killed' in loaded.runs[-1]['ended']
+
+
 def test_ctrl_c_saves_checkpoint_and_partial_model(via_folder, tmp_path, monkeypatch):
     images = read_training_source(via_folder)
     settings = small_settings(steps=50)
