@@ -33,16 +33,31 @@ class FilterParams:
     """Motion models and filter settings (ranges are what the node accepts)."""
 
     filter: str = 'kalman'            # one of FILTERS
-    accel_sigma: float = 0.5          # white acceleration noise, m/s^2 / sqrt(s). 0.01-10.
+    # White acceleration noise of the UKF, the particle filter and a one-model Kalman,
+    # m/s^2 / sqrt(s). 0.01-10.
+    accel_sigma: float = 0.5
     turn_accel_sigma: float = 0.05    # CT: white turn-rate noise, rad/s^2 / sqrt(s). 0.001-5.
     # The particle filter's own turn-rate noise: its particles pick up a turn sooner with more
     # (the UKF's CT model, with a Gaussian omega, turns riders beside the car into it instead).
     particle_turn_accel_sigma: float = 0.1   # rad/s^2 / sqrt(s). 0.001-5.
+    # Kalman as an IMM pair: a steady rider's and a manoeuvring rider's white acceleration
+    # noise, m/s^2 / sqrt(s) (0.01-10, 0-10); manoeuvre_accel_sigma 0 = one model (accel_sigma).
+    steady_accel_sigma: float = 0.1
+    manoeuvre_accel_sigma: float = 0.8
+    manoeuvre_switch_prob: float = 0.02   # IMM: chance per frame of switching model. 0.001-0.5.
     init_speed_sigma: float = 3.0     # prior std of a new track's speed, m/s. 0.1-20.
+    # Across a new track's measured heading its velocity prior is only the heading's
+    # uncertainty times init_speed_sigma, but at least this, m/s. 0.01-20.
+    init_across_speed_sigma: float = 0.3
+    # A heading noisier than this (rad) does not shape the velocity prior. 0-3.2.
+    max_heading_sigma_for_prior: float = 0.5
     max_speed: float = 12.0           # particle prior on speed is U(0, max_speed / 2), m/s. 1-40.
     n_particles: int = 1000           # particle filter size. 50-20000.
     ct_switch_updates: int = 4        # CT starts after this many CV updates (heading known). 2-50.
     heading_update: bool = True       # geometric heading (resolved by motion) as a measurement
+    # The wheels measure the bicycle frame's heading, which a weaving rider swings about the
+    # direction of the mean motion: this std is added to the heading measurement's, rad. 0-0.5.
+    heading_weave_sigma: float = 0.1
     min_speed_for_heading: float = 1.0  # below it, the heading is the geometric one, m/s. 0-5.
     half_wheelbase: float = 0.525     # single wheel -> cyclist centre offset, m. 0.2-1.
     seed: int = 0                     # particle filter random seed
@@ -50,6 +65,12 @@ class FilterParams:
     def __post_init__(self) -> None:
         if self.filter not in FILTERS:
             raise ValueError(f'filter must be one of {FILTERS}, got {self.filter!r}')
+        if self.steady_accel_sigma <= 0 or self.manoeuvre_accel_sigma < 0:
+            raise ValueError('steady_accel_sigma must be > 0 and manoeuvre_accel_sigma >= 0, got '
+                             f'{self.steady_accel_sigma}, {self.manoeuvre_accel_sigma}')
+        if not 0 < self.manoeuvre_switch_prob < 1:
+            raise ValueError(f'manoeuvre_switch_prob must be in (0, 1), got '
+                             f'{self.manoeuvre_switch_prob}')
         if self.n_particles < 10:
             raise ValueError(f'n_particles must be >= 10, got {self.n_particles}')
 
@@ -167,40 +188,107 @@ def centre_measurement(meas: CyclistMeasurement, heading: float, heading_sigma: 
     return xy, cov
 
 
+def velocity_prior(meas: CyclistMeasurement, params: FilterParams) -> np.ndarray:
+    """A new track's 2x2 velocity covariance (zero mean: the track starts standing still). A
+    bicycle moves along its frame: with a measured heading (or its axis, modulo pi) the prior is
+    init_speed_sigma along that axis and only the heading's uncertainty (and the weave) times
+    init_speed_sigma across it; without a heading it is isotropic."""
+    iso = np.eye(2) * params.init_speed_sigma ** 2
+    if not math.isfinite(meas.heading):
+        return iso
+    angle_sigma = math.hypot(meas.heading_sigma, params.heading_weave_sigma)
+    if not angle_sigma < params.max_heading_sigma_for_prior:
+        return iso
+    u = np.array([math.cos(meas.heading), math.sin(meas.heading)])
+    n = np.array([-u[1], u[0]])
+    across = params.init_speed_sigma * math.sin(min(angle_sigma, 0.5 * math.pi))
+    return (params.init_speed_sigma ** 2 * np.outer(u, u)
+            + max(across, params.init_across_speed_sigma) ** 2 * np.outer(n, n))
+
+
+def _white_acceleration_q(dt: float, accel_sigma: float) -> np.ndarray:
+    """Discrete white-noise acceleration over (x, y, vx, vy): [[dt^3/3, dt^2/2], [dt^2/2, dt]] q
+    per axis."""
+    qb = accel_sigma ** 2 * np.array([[dt ** 3 / 3, dt ** 2 / 2], [dt ** 2 / 2, dt]])
+    qm = np.zeros((4, 4))
+    qm[np.ix_([0, 2], [0, 2])] = qb
+    qm[np.ix_([1, 3], [1, 3])] = qb
+    return qm
+
+
 class ConstantVelocityKalman:
-    """Linear Kalman filter over (x, y, vx, vy) with white-acceleration noise (filterpy)."""
+    """Kalman filter over (x, y, vx, vy) with white-acceleration noise (filterpy).
+
+    With manoeuvre_accel_sigma > 0 it is an interacting-multiple-model (IMM) pair of such filters:
+    a steady rider (steady_accel_sigma) and a manoeuvring one (turning, braking),
+    mixed each step by the per-frame switch probability and weighted by how well each explains
+    the positions. The steady model smooths the velocity over a long window (the best 1 s
+    prediction of a weaving rider), the manoeuvring one follows a turn or a stop quickly.
+    """
 
     def __init__(self, meas: CyclistMeasurement, params: FilterParams) -> None:
         self.params = params
-        kf = KalmanFilter(dim_x=4, dim_z=2)
-        kf.x = np.array([meas.xy[0], meas.xy[1], 0.0, 0.0])
-        kf.P = np.zeros((4, 4))
-        kf.P[:2, :2] = meas.cov
-        kf.P[2:, 2:] = np.eye(2) * params.init_speed_sigma ** 2
-        kf.H = np.hstack([np.eye(2), np.zeros((2, 2))])
-        self.kf = kf
+        self.accel_sigmas = ([params.steady_accel_sigma, params.manoeuvre_accel_sigma]
+                             if params.manoeuvre_accel_sigma > 0 else [params.accel_sigma])
+        p0 = np.zeros((4, 4))
+        p0[:2, :2] = meas.cov
+        p0[2:, 2:] = velocity_prior(meas, params)
+        self.models = []
+        for _ in self.accel_sigmas:
+            kf = KalmanFilter(dim_x=4, dim_z=2)
+            kf.x = np.array([meas.xy[0], meas.xy[1], 0.0, 0.0])
+            kf.P = p0.copy()
+            kf.H = np.hstack([np.eye(2), np.zeros((2, 2))])
+            self.models.append(kf)
+        n = len(self.models)
+        self.mu = np.array([1.0]) if n == 1 else np.array([0.5, 0.5])
+        p = params.manoeuvre_switch_prob
+        self.transition = np.array([[1.0]]) if n == 1 else np.array([[1 - p, p], [p, 1 - p]])
+        self.x, self.P = self.models[0].x.copy(), p0.copy()
         self.last_heading = meas.heading if math.isfinite(meas.heading) else math.nan
         self.updates = 1
+
+    def _combine(self) -> None:
+        """The mixture's mean and covariance (the single model's when there is one)."""
+        if len(self.models) == 1:
+            self.x, self.P = self.models[0].x.copy(), self.models[0].P.copy()
+            return
+        xs = np.array([kf.x for kf in self.models])
+        self.x = self.mu @ xs
+        d = xs - self.x
+        self.P = sum(m * (kf.P + np.outer(di, di)) for m, kf, di in zip(self.mu, self.models, d))
 
     def predict(self, dt: float) -> None:
         f = np.eye(4)
         f[0, 2] = f[1, 3] = dt
-        q = self.params.accel_sigma ** 2
-        # Discrete white-noise acceleration per axis: [[dt^3/3, dt^2/2], [dt^2/2, dt]] q.
-        qb = q * np.array([[dt ** 3 / 3, dt ** 2 / 2], [dt ** 2 / 2, dt]])
-        qm = np.zeros((4, 4))
-        qm[np.ix_([0, 2], [0, 2])] = qb
-        qm[np.ix_([1, 3], [1, 3])] = qb
-        self.kf.predict(F=f, Q=qm)
+        if len(self.models) > 1:
+            # IMM mixing: each model starts from the blend of all, weighted by the chance that
+            # the rider was in that model and switched to this one.
+            cbar = self.mu @ self.transition
+            omega = self.transition * self.mu[:, None] / np.maximum(cbar, 1e-300)[None, :]
+            xs = np.array([kf.x for kf in self.models])
+            ps = [kf.P for kf in self.models]
+            for j, kf in enumerate(self.models):
+                x0 = omega[:, j] @ xs
+                d = xs - x0
+                kf.x = x0
+                kf.P = sum(omega[i, j] * (ps[i] + np.outer(d[i], d[i]))
+                           for i in range(len(self.models)))
+            self.mu = cbar
+        for kf, sigma in zip(self.models, self.accel_sigmas):
+            kf.predict(F=f, Q=_white_acceleration_q(dt, sigma))
+        self._combine()
 
     def apply_ego_motion(self, dx: float, dy: float, dyaw: float) -> None:
         r = _rot(-dyaw)
         a = np.zeros((4, 4))
         a[:2, :2] = a[2:, 2:] = r
-        x = self.kf.x.copy()
-        x[:2] -= (dx, dy)
-        self.kf.x = a @ x
-        self.kf.P = a @ self.kf.P @ a.T
+        for kf in self.models:
+            x = kf.x.copy()
+            x[:2] -= (dx, dy)
+            kf.x = a @ x
+            kf.P = a @ kf.P @ a.T
+        self._combine()
         if math.isfinite(self.last_heading):
             self.last_heading = float(wrap_angle(self.last_heading - dyaw))
 
@@ -210,13 +298,21 @@ class ConstantVelocityKalman:
 
     def innovation(self, meas: CyclistMeasurement) -> tuple[np.ndarray, np.ndarray]:
         xy, cov = self._centre(meas)
-        return xy - self.kf.x[:2], self.kf.P[:2, :2] + cov
+        return xy - self.x[:2], self.P[:2, :2] + cov
 
     def update(self, meas: CyclistMeasurement) -> None:
         xy, cov = self._centre(meas)
-        self.kf.update(xy, R=cov)
+        likelihood = np.empty(len(self.models))
+        for k, kf in enumerate(self.models):
+            kf.update(xy, R=cov)
+            likelihood[k] = kf.likelihood
+        if len(self.models) > 1:
+            mu = self.mu * likelihood
+            # Both models may explain a wild measurement equally badly: keep the weights.
+            self.mu = mu / mu.sum() if mu.sum() > 0 else self.mu
+        self._combine()
         self.updates += 1
-        vx, vy = self.kf.x[2:]
+        vx, vy = self.x[2:]
         speed = math.hypot(vx, vy)
         motion_heading = math.atan2(vy, vx)
         moving = speed > self.params.min_speed_for_heading
@@ -234,41 +330,47 @@ class ConstantVelocityKalman:
         self.last_heading = resolved[0]
         if not self.params.heading_update:
             return
-        # EKF-style update of the velocity direction, linearised at the current velocity.
-        h = np.array([[0.0, 0.0, -vy / speed ** 2, vx / speed ** 2]])
-        innovation = float(wrap_angle(resolved[0] - motion_heading))
-        self.kf.update(np.array([h[0] @ self.kf.x + innovation]), R=np.array([[resolved[1] ** 2]]),
-                       H=h)
+        # EKF-style update of the velocity direction, linearised at each model's velocity.
+        r = resolved[1] ** 2 + self.params.heading_weave_sigma ** 2
+        for kf in self.models:
+            mvx, mvy = kf.x[2:]
+            s2 = mvx * mvx + mvy * mvy
+            if s2 < 1e-6:
+                continue
+            h = np.array([[0.0, 0.0, -mvy / s2, mvx / s2]])
+            innovation = float(wrap_angle(resolved[0] - math.atan2(mvy, mvx)))
+            kf.update(np.array([h[0] @ kf.x + innovation]), R=np.array([[r]]), H=h)
+        self._combine()
 
     def _motion_heading_sigma(self) -> float:
-        vx, vy = self.kf.x[2:]
+        vx, vy = self.x[2:]
         s2 = max(vx * vx + vy * vy, 1e-6)
         j = np.array([-vy / s2, vx / s2])
-        return float(math.sqrt(max(j @ self.kf.P[2:, 2:] @ j, 0.0)))
+        return float(math.sqrt(max(j @ self.P[2:, 2:] @ j, 0.0)))
 
     def heading_sigma(self) -> float:
-        vx, vy = self.kf.x[2:]
+        vx, vy = self.x[2:]
         if math.hypot(vx, vy) > self.params.min_speed_for_heading:
             return min(self._motion_heading_sigma(), math.pi)
         return math.pi
 
     def mean_cov(self) -> tuple[np.ndarray, np.ndarray]:
-        return self.kf.x.copy(), self.kf.P.copy()
+        return self.x.copy(), self.P.copy()
 
     def heading(self) -> float:
-        vx, vy = self.kf.x[2:]
+        vx, vy = self.x[2:]
         if math.hypot(vx, vy) > self.params.min_speed_for_heading or not math.isfinite(
                 self.last_heading):
             return math.atan2(vy, vx)
         return self.last_heading
 
     def mean_motion(self) -> MotionSamples:
-        x = self.kf.x
+        x = self.x
         return MotionSamples(x[None, :2].copy(), np.array([math.atan2(x[3], x[2])]),
                              np.array([math.hypot(x[2], x[3])]), np.zeros(1))
 
     def samples(self, n: int, rng: np.random.Generator) -> MotionSamples:
-        s = gaussian_samples(self.kf.x, self.kf.P, n, rng)
+        s = gaussian_samples(self.x, self.P, n, rng)
         return MotionSamples(s[:, :2], np.arctan2(s[:, 3], s[:, 2]), np.hypot(s[:, 2], s[:, 3]),
                              np.zeros(n))
 
@@ -401,7 +503,7 @@ class CoordinatedTurnUnscented:
         else:
             r = np.zeros((3, 3))
             r[:2, :2] = cov
-            r[2, 2] = resolved[1] ** 2
+            r[2, 2] = resolved[1] ** 2 + self.params.heading_weave_sigma ** 2
             self.ukf.update(np.array([xy[0], xy[1], resolved[0]]), R=r, hx=lambda s: s[:3])
         self.ukf.x[2] = wrap_angle(self.ukf.x[2])
         self.ukf.P = 0.5 * (self.ukf.P + self.ukf.P.T)
@@ -534,7 +636,7 @@ class CoordinatedTurnParticle:
             diff = wrap_angle(h - meas.heading)
             if meas.heading_mod_pi:
                 diff = wrap_angle(2.0 * diff) / 2.0
-            sigma = max(meas.heading_sigma, 0.05)
+            sigma = math.hypot(max(meas.heading_sigma, 0.05), self.params.heading_weave_sigma)
             # Mixed with a uniform floor: a wrong pair vector must not kill the right particles.
             loglik += np.log(0.9 * np.exp(-0.5 * (diff / sigma) ** 2) + 0.1 * sigma)
         else:
