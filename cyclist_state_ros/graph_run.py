@@ -225,8 +225,9 @@ class GraphRun:
         # consumer (+ the recorder). Reported on /diagnostics by StageDiagnostics.
         consumers = {topic: recording + overlay + (0 if topic == '/cyclist/states' else 1)
                      for topic in OUTPUT_TOPICS}
-        consumers[DEBUG_IMAGE_TOPIC] = (recording + 1 if self.options.video is not None
-                                        else recording)
+        # The overlay is recorded only when it runs; the fitter's own debug publisher has
+        # nobody unless one of those listens.
+        consumers[DEBUG_IMAGE_TOPIC] = overlay * recording + (self.options.video is not None)
         for name in graph.nodes:
             checks.append((f'{name} connected',
                            lambda n=name: links.connected(n, provided, consumers)))
