@@ -21,4 +21,4 @@
       max_residual: 1.5                # largest RMS distance of the backing edge pixels (px) [0.05, 5]
       work_size: 96                    # box longer side resized to this (px) [32, 512]
       box_margin: 0.2                  # fraction of the box added on each side [0, 1]
-      max_arcs_per_quadrant: 4         # longest arcs per quadrant class combined [1, 16]
+      max_arcs_per_quadrant: 3         # longest arcs per quadrant class (per frame) combined [1, 16]

@@ -277,3 +277,54 @@ def test_ellipse_much_larger_than_the_box_is_not_taken(monkeypatch):
     monkeypatch.setattr(ellipse_fit, 'MAX_BOX_OVERSHOOT', 10.0)
     unbounded = fit_wheel_ellipse(image, box)
     assert unbounded is not None and ellipse_overlap(unbounded.ellipse, truth) < 0.8
+
+
+def test_junction_table_matches_counting_runs_around_the_ring():
+    from cyclist_state_ros.core.ellipse_fit import _junctions
+    rng = np.random.default_rng(7)
+    for density in (0.1, 0.3, 0.6):
+        mask = (rng.random((23, 31)) < density).astype(np.uint8)
+        p = np.pad(mask, 1)
+        h, w = mask.shape
+        ring = [p[0:h, 1:w + 1], p[0:h, 2:w + 2], p[1:h + 1, 2:w + 2], p[2:h + 2, 2:w + 2],
+                p[2:h + 2, 1:w + 1], p[2:h + 2, 0:w], p[1:h + 1, 0:w], p[0:h, 0:w]]
+        runs = sum(((ring[k] == 0) & (ring[(k + 1) % 8] > 0)).astype(int) for k in range(8))
+        assert np.array_equal(_junctions(mask), (runs >= 3) & (mask > 0))
+
+
+def test_support_maps_are_edges_of_neighbouring_bins_dilated():
+    from cyclist_state_ros.core.ellipse_fit import _N_BINS, _edges
+    w = wheel(11, size=60, axis_ratio=0.5, blur_px=0, occluder=True)
+    e = _edges(to_gray(w.image), EllipseFitParams())
+    kernel = np.ones((3, 3), np.uint8)
+    for k in (0, 5, _N_BINS - 1):
+        near = np.isin(e.orient_bin, [(k - 1) % _N_BINS, k, (k + 1) % _N_BINS]) & (e.edges > 0)
+        assert np.array_equal(e.support_maps[k], cv2.dilate(near.astype(np.uint8), kernel) > 0)
+
+
+def test_turned_frame_keeps_the_sides_of_an_upright_thin_ellipse_whole():
+    """In the image frame the sign split cuts an upright edge-on ellipse at its left and right
+    points, mid-side (and noise on sign(Gy) crumbles the sides further); in the 45-degree frame
+    each side is one arc from tip to tip."""
+    from cyclist_state_ros.core.ellipse_fit import _arcs, _edges
+    image = np.full((200, 80), 200, np.uint8)
+    cv2.ellipse(image, (40 * 16, 100 * 16), (80 * 16, 9 * 16), 90.0, 0, 360, 40, -1,
+                cv2.LINE_AA, 4)
+    rng = np.random.default_rng(0)
+    image = np.clip(image + rng.normal(0, 3, image.shape), 0, 255).astype(np.uint8)
+    params = EllipseFitParams()
+    e = _edges(image, params)
+    straight, turned = _arcs(e, params), _arcs(e, params, diagonal=True)
+    assert turned.length.max() > 1.5 * straight.length.max()
+    # Turned-frame bounds are in rotated coordinates: a side from tip to tip (160 px tall)
+    # spans about 2 x 160 / sqrt 2 in u + v.
+    longest = int(np.argmax(turned.length))
+    u0, v0, u1, v1 = turned.bbox[longest]
+    assert (u1 - u0) + (v1 - v0) > 200
+
+
+def test_edge_on_wheel_in_a_thin_box_is_fitted_tightly():
+    w = wheel(21, size=90, axis_ratio=0.1, blur_px=0, occluder=False, noise_sigma=3)
+    fitted = fit_wheel_ellipse(w.image, w.box)
+    assert fitted is not None
+    assert ellipse_overlap(fitted.ellipse, w.ellipse) >= 0.8

@@ -7,7 +7,10 @@ Steps, all vectorised over arcs and candidates:
 2. Gradient-sign split: edge pixels with sign(Gx) * sign(Gy) > 0 and < 0 go to two sets (eq. 3.1).
    An ellipse's edge changes sign exactly at its left/right/top/bottom points, so each set's
    8-connected components (edge linking; junction pixels removed so a spoke does not fuse with
-   the rim) are arcs lying within one quadrant of their ellipse.
+   the rim) are arcs lying within one quadrant of their ellipse. Box mode also splits, classifies
+   and pairs the arcs a second time in a frame turned by 45 degrees: an upright edge-on wheel's
+   long sides have near-horizontal normals, so in the image frame sign(Gy) is noise there and
+   they fall apart into crumbs; in the turned frame they stay whole arcs.
 3. Convexity (eq. 3.2): whether an arc bulges toward one or the other corner of its bounding box
    (which side of the box diagonal its pixels lie on). With the sign this gives the quadrant class
    I (top right), II (top left), III (bottom left), IV (bottom right). Short and straight arcs go.
@@ -24,7 +27,8 @@ Steps, all vectorised over arcs and candidates:
    Survivors are refined by refitting to all agreeing (sub-pixel) edge pixels near them.
 7. Clustering: near-duplicate ellipses (center, axes, angle) keep only the best supported.
 
-8. Box mode picks one ellipse: ranked by support x IoU of the ellipse's bounds with the box;
+8. Box mode picks one ellipse: ranked by support x IoU of the ellipse's bounds with the box,
+   over (1 + RESIDUAL_WEIGHT x RMS residual) so that the tighter of two alike-backed fits wins;
    then the tyre, not the rim: the largest well-supported ellipse concentric with the
    best (same centre, shape and angle, 4-40 % larger), and if the pick is still bright inside and
    dark just outside (a rim inside a dark tyre), an outward search along its normals for the
@@ -66,6 +70,11 @@ _STRAIGHTNESS_MIN = 0.04          # convexity |offset| / box area below this: a 
 # not the tyre the box was drawn around (frame, rider's leg, shadow); 1.2 still lets a box cut off
 # a sixth of the wheel. Renderer crops: F 0.805 without the cap, 0.815 with 1.2, 0.819 with 1.15.
 MAX_BOX_OVERSHOOT = 1.2
+# After refinement the box-mode score is support x IoU / (1 + RESIDUAL_WEIGHT x RMS residual in
+# working px): of two candidates backed alike, the one lying tighter on its edges wins (a tyre
+# contour, not a blurred mix of tyre, rim and leg edges). Renderer crops of synth seeds 200 and
+# 400 (tuning): F 0.865 / 0.809 without, 0.878 / 0.809 with 1, 0.884 / 0.809 with 2 and 4.
+RESIDUAL_WEIGHT = 2.0
 # A concentric larger ellipse (tyre outside the rim) wins with this fraction of the best support:
 # the tyre's outer edge is often weaker (dark rubber on dark road) than the tyre/rim edge.
 OUTER_MIN_RELATIVE_SUPPORT = 0.65
@@ -118,8 +127,9 @@ class EllipseFitParams:
     """Box mode: the crop's longer side is resized to this many px (small crops are upscaled)."""
     box_margin: float = 0.2
     """Box mode: fraction of the box width/height added on each side (boxes may cut the wheel)."""
-    max_arcs_per_quadrant: int = 4
-    """Box mode: only the longest arcs of each quadrant class are combined."""
+    max_arcs_per_quadrant: int = 3
+    """Box mode: only the longest arcs of each quadrant class (in each of the two frames) are
+    combined."""
 
     RANGES = {
         'canny_percentile': (50.0, 99.0),
@@ -173,7 +183,7 @@ _PARAM_DOCS = {
     'max_residual': 'largest RMS distance (px) of the edge pixels backing an ellipse from it',
     'work_size': 'box mode: crop longer side resized to this many px (small crops upscaled)',
     'box_margin': 'box mode: fraction of the box size added on each side',
-    'max_arcs_per_quadrant': 'box mode: the longest arcs per quadrant class that are combined',
+    'max_arcs_per_quadrant': 'box mode: the longest arcs per quadrant class (per frame) combined',
 }
 
 
@@ -237,17 +247,24 @@ def _edges(gray: np.ndarray, params: EllipseFitParams) -> _Edges:
     dy = cv2.Sobel(gray, cv2.CV_16S, 0, 1, ksize=3)
     fx, fy = dx.astype(np.float32), dy.astype(np.float32)
     magnitude = cv2.magnitude(fx, fy)
-    high = max(float(np.percentile(magnitude, params.canny_percentile)), _MIN_HIGH_THRESHOLD)
+    # The percentile as an order statistic (np.partition: no full sort, no interpolation).
+    flat = magnitude.ravel()
+    rank = int(round(params.canny_percentile / 100.0 * (flat.size - 1)))
+    high = max(float(np.partition(flat, rank)[rank]), _MIN_HIGH_THRESHOLD)
     edges = cv2.Canny(dx, dy, 0.4 * high, high, L2gradient=True)
     edges = (edges > 0).astype(np.uint8)
-    phase = np.arctan2(fy, fx) % (2 * np.pi)
-    orient_bin = (np.floor(phase * (_N_BINS / (2 * np.pi))).astype(np.int8)) % _N_BINS
-    kernel = np.ones((3, 3), np.uint8)
-    per_bin = [((orient_bin == k) & (edges > 0)).astype(np.uint8) for k in range(_N_BINS)]
-    maps = np.empty((_N_BINS,) + gray.shape, dtype=bool)
-    for k in range(_N_BINS):
-        near = per_bin[k - 1] | per_bin[k] | per_bin[(k + 1) % _N_BINS]
-        maps[k] = cv2.dilate(near, kernel) > 0
+    phase = cv2.phase(fx, fy)                  # [0, 2 pi), ~0.3 degree accuracy
+    orient_bin = (phase * np.float32(_N_BINS / (2 * np.pi))).astype(np.int8) % _N_BINS
+    h, w = gray.shape
+    # Per bin k: edges of bins k-1..k+1 (one-hot over bins, rolled), dilated by 1 px. All 16
+    # maps are dilated in one call, stacked with a zero row between them so none leaks.
+    one_hot = ((orient_bin[None] == np.arange(_N_BINS, dtype=np.int8)[:, None, None])
+               & (edges[None] > 0))
+    near = one_hot | np.roll(one_hot, 1, axis=0) | np.roll(one_hot, -1, axis=0)
+    stacked = np.zeros((_N_BINS, h + 1, w), np.uint8)
+    stacked[:, :h] = near
+    dilated = cv2.dilate(stacked.reshape(_N_BINS * (h + 1), w), np.ones((3, 3), np.uint8))
+    maps = dilated.reshape(_N_BINS, h + 1, w)[:, :h] > 0
     return _Edges(edges, dx, dy, magnitude, orient_bin, maps, gray)
 
 
@@ -259,7 +276,6 @@ class _Arcs:
     mean: np.ndarray           # (n, 2)
     scatter: np.ndarray        # (n+1, 6, 6) normalised design scatter; last row zeros (padding)
     grad_scatter: np.ndarray   # (n+1, 6, 6) scatter of the conic's gradient rows
-    points: list               # per arc (m, 2) float pixel coordinates
     origin: tuple[float, float]
     scale: float               # normalised = (pixel - origin) / scale
 
@@ -268,24 +284,38 @@ def _design(u: np.ndarray, v: np.ndarray) -> np.ndarray:
     return np.stack([u * u, u * v, v * v, u, v, np.ones_like(u)], axis=1)
 
 
+def _ring_runs_table() -> np.ndarray:
+    """Runs of set pixels around the 8-neighbour ring, for each of the 256 ring patterns (bit k
+    = ring position k, clockwise from the top)."""
+    code = np.arange(256)
+    bits = [(code >> k) & 1 for k in range(8)]
+    return sum((bits[k] == 0) & (bits[(k + 1) % 8] == 1) for k in range(8)).astype(np.uint8)
+
+
+_RING_RUNS = _ring_runs_table()
+# Ring position k's weight 2^k at its offset from the centre (top, top-right, ..., top-left).
+_RING_KERNEL = np.array([[128, 1, 2], [64, 0, 4], [32, 16, 8]], np.float32)
+
+
 def _junctions(mask: np.ndarray) -> np.ndarray:
     """Pixels where >= 3 branches meet: >= 3 runs of set pixels around their 8-neighbour ring.
 
-    Counting runs (not neighbours) leaves the 4-connected staircases of Canny lines intact.
+    Counting runs (not neighbours) leaves the 4-connected staircases of Canny lines intact. The
+    ring pattern is one 3x3 correlation (one bit per neighbour), its run count a table look-up.
     """
-    p = np.pad(mask, 1)
-    h, w = mask.shape
-    ring = [p[0:h, 1:w + 1], p[0:h, 2:w + 2], p[1:h + 1, 2:w + 2], p[2:h + 2, 2:w + 2],
-            p[2:h + 2, 1:w + 1], p[2:h + 2, 0:w], p[1:h + 1, 0:w], p[0:h, 0:w]]
-    runs = np.zeros((h, w), np.uint8)
-    for k in range(8):
-        runs += (ring[k] == 0) & (ring[(k + 1) % 8] > 0)
-    return (runs >= 3) & (mask > 0)
+    code = cv2.filter2D((mask > 0).astype(np.float32), -1, _RING_KERNEL,
+                        borderType=cv2.BORDER_CONSTANT)
+    return (_RING_RUNS[code.astype(np.uint8)] >= 3) & (mask > 0)
 
 
-def _arcs(e: _Edges, params: EllipseFitParams) -> _Arcs:
+def _arcs(e: _Edges, params: EllipseFitParams, diagonal: bool = False) -> _Arcs:
+    """Arcs of the edge map. diagonal=True splits, classifies and orders them in a frame turned
+    by 45 degrees (u = (x + y) / sqrt 2, v = (y - x) / sqrt 2): there an upright edge-on
+    ellipse's long sides, whose normals are near horizontal (so sign(Gy) is noise in the image
+    frame and they break into crumbs), lie inside one quadrant and stay whole."""
     h, w = e.edges.shape
-    sign = np.sign(e.dx.astype(np.int32) * e.dy.astype(np.int32))
+    gx, gy = e.dx.astype(np.int32), e.dy.astype(np.int32)
+    sign = np.sign((gx + gy) * (gy - gx)) if diagonal else np.sign(gx * gy)
     labels_all = np.zeros((h, w), np.int32)
     n_total = 0
     stats_all = []
@@ -304,18 +334,29 @@ def _arcs(e: _Edges, params: EllipseFitParams) -> _Arcs:
     origin = (w / 2.0, h / 2.0)
     scale = max(w, h) / 2.0
     empty = _Arcs(np.zeros(0, int), np.zeros((0, 4)), np.zeros(0, int), np.zeros((0, 2)),
-                  np.zeros((1, 6, 6)), np.zeros((1, 6, 6)), [], origin, scale)
+                  np.zeros((1, 6, 6)), np.zeros((1, 6, 6)), origin, scale)
     if n_total == 0:
         return empty
     stats = np.vstack(stats_all).astype(float)
     length = stats[:, cv2.CC_STAT_AREA].astype(int)
     keep = length >= params.min_arc_length
-    x_min, y_min = stats[:, cv2.CC_STAT_LEFT], stats[:, cv2.CC_STAT_TOP]
-    x_max = x_min + stats[:, cv2.CC_STAT_WIDTH] - 1
-    y_max = y_min + stats[:, cv2.CC_STAT_HEIGHT] - 1
     safe = np.maximum(length, 1)
-    mx = np.bincount(lab, xs, minlength=n_total) / safe
-    my = np.bincount(lab, ys, minlength=n_total) / safe
+    if diagonal:
+        # Bounds and means in the turned frame (every label has >= 1 pixel).
+        fx, fy = (xs + ys) / math.sqrt(2.0), (ys - xs) / math.sqrt(2.0)
+        by_label = np.argsort(lab, kind='stable')
+        starts = np.r_[0, np.nonzero(np.diff(lab[by_label]))[0] + 1]
+        x_min = np.minimum.reduceat(fx[by_label], starts)
+        x_max = np.maximum.reduceat(fx[by_label], starts)
+        y_min = np.minimum.reduceat(fy[by_label], starts)
+        y_max = np.maximum.reduceat(fy[by_label], starts)
+    else:
+        fx, fy = xs, ys
+        x_min, y_min = stats[:, cv2.CC_STAT_LEFT], stats[:, cv2.CC_STAT_TOP]
+        x_max = x_min + stats[:, cv2.CC_STAT_WIDTH] - 1
+        y_max = y_min + stats[:, cv2.CC_STAT_HEIGHT] - 1
+    mx = np.bincount(lab, fx, minlength=n_total) / safe
+    my = np.bincount(lab, fy, minlength=n_total) / safe
     bw, bh = x_max - x_min, y_max - y_min
     keep &= (bw >= 1) & (bh >= 1)
     arc_sign = np.zeros(n_total, int)
@@ -349,10 +390,8 @@ def _arcs(e: _Edges, params: EllipseFitParams) -> _Arcs:
     scatter[:n] = np.add.reduceat(d[:, :, None] * d[:, None, :], starts, axis=0)
     grad[:n] = np.add.reduceat(gu[:, :, None] * gu[:, None, :] + gv[:, :, None] * gv[:, None, :],
                                starts, axis=0)
-    pts = np.stack([xs, ys], axis=1).astype(float)
-    points = np.split(pts, starts[1:])
     return _Arcs(quadrant[idx], np.stack([x_min, y_min, x_max, y_max], 1)[idx], length[idx],
-                 np.stack([mx, my], 1)[idx], scatter, grad, points, origin, scale)
+                 np.stack([mx, my], 1)[idx], scatter, grad, origin, scale)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -452,6 +491,7 @@ def _full_combos(arcs: _Arcs, params: EllipseFitParams, tol: float) -> np.ndarra
 # ---------------------------------------------------------------------------------------------
 # Direct least-squares fitting (Halir-Flusser), batched
 
+_LAPACK_MAX_BATCH = 16          # _eigenvectors_3x3: up to this many matrices, LAPACK eig
 _C1_INV = np.array([[0.0, 0.0, 0.5], [0.0, -1.0, 0.0], [0.5, 0.0, 0.0]])
 
 
@@ -478,7 +518,13 @@ def _eigenvectors_3x3(m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
     Closed form (characteristic cubic by Cardano in complex arithmetic, eigenvectors as the
     largest cross product of two rows of M - lambda I): several times faster than a batched
-    LAPACK eig for the thousands of tiny problems the candidate fits pose."""
+    LAPACK eig for the thousands of tiny problems the candidate fits pose. A handful of
+    matrices (refits, the tyre search) go to LAPACK, which is faster there than the ~40 array
+    operations of the closed form."""
+    if len(m) <= _LAPACK_MAX_BATCH:
+        values, vectors = np.linalg.eig(m)
+        scale = np.maximum(np.abs(values), 1e-12) + np.abs(np.trace(m, axis1=1, axis2=2))[:, None]
+        return vectors.real, np.abs(values.imag) <= 1e-7 * scale
     tr = np.trace(m, axis1=1, axis2=2)
     c2 = (m[:, 0, 0] * m[:, 1, 1] - m[:, 0, 1] * m[:, 1, 0]
           + m[:, 0, 0] * m[:, 2, 2] - m[:, 0, 2] * m[:, 2, 0]
@@ -568,6 +614,16 @@ def _perimeter_samples(geo: np.ndarray, n: int) -> tuple[np.ndarray, ...]:
     return px, py, nx, ny, weight
 
 
+def _visible_fraction(geo: np.ndarray, shape: tuple[int, int], n_samples: int = 96
+                      ) -> np.ndarray:
+    """Fraction of each ellipse's perimeter (arc-length weighted) inside an image of `shape`."""
+    h, w = shape
+    px, py, _, _, weight = _perimeter_samples(geo, n_samples)
+    xi, yi = np.rint(px), np.rint(py)
+    inside = (xi >= 0) & (xi < w) & (yi >= 0) & (yi < h)
+    return (weight * inside).sum(axis=1) / weight.sum(axis=1)
+
+
 def _support(geo: np.ndarray, e: _Edges, n_samples: int = 96) -> tuple[np.ndarray, np.ndarray]:
     """(support over the visible perimeter, visible fraction of the perimeter) per ellipse."""
     h, w = e.edges.shape
@@ -649,7 +705,7 @@ def _refine_batch(geo: np.ndarray, support: np.ndarray, e: _Edges, tol: float
     h, w = e.edges.shape
     origin, scale = (w / 2.0, h / 2.0), max(w, h) / 2.0
     design = _design((pts[:, 0] - origin[0]) / scale, (pts[:, 1] - origin[1]) / scale)
-    mask, _ = _inlier_mask(geo, pts, grads, tol)
+    mask, dist = _inlier_mask(geo, pts, grads, tol)
     enough = mask.sum(axis=1) >= 6
     if enough.any():
         m = mask[enough].astype(float)
@@ -662,12 +718,12 @@ def _refine_batch(geo: np.ndarray, support: np.ndarray, e: _Edges, tol: float
             new_support[ok], _ = _support(new_geo[ok], e)
         better = ok & (new_support >= support[enough] - 0.02)
         idx = np.nonzero(enough)[0][better]
-        geo[idx], support[idx] = new_geo[better], new_support[better]
-    mask, dist = _inlier_mask(geo, pts, grads, tol)
+        if len(idx):
+            geo[idx], support[idx] = new_geo[better], new_support[better]
+            mask[idx], dist[idx] = _inlier_mask(geo[idx], pts, grads, tol)
     with np.errstate(invalid='ignore', divide='ignore'):
         residual = np.sqrt((mask * dist ** 2).sum(axis=1) / mask.sum(axis=1))
-    _, visible = _support(geo, e)
-    return geo, support, residual, visible
+    return geo, support, residual, _visible_fraction(geo, e.edges.shape)
 
 
 def _rms_distance(geo_row: np.ndarray, pts: np.ndarray) -> float:
@@ -690,16 +746,27 @@ class _Scored:
 
 
 def _candidates(e: _Edges, params: EllipseFitParams, box_mode: bool,
-                min_semi_minor: float) -> _Scored:
-    arcs = _arcs(e, params)
-    n_arcs = len(arcs.quadrant)
-    empty = _Scored(np.zeros((0, 5)), np.zeros(0), np.zeros(0), n_arcs, 0)
-    if n_arcs < 2:
-        return empty
+                min_semi_minor: float, diagonal_too: bool = False) -> _Scored:
+    """Candidate ellipses from arc sets, with their support. With diagonal_too the arcs split
+    in the 45-degree frame (see _arcs) give candidates too; both frames' arc sets are fitted
+    in one batch (the scatter matrices share one normalisation)."""
+    frames = [_arcs(e, params, diagonal=False)]
+    if diagonal_too:
+        frames.append(_arcs(e, params, diagonal=True))
+    n_arcs = sum(len(arcs.quadrant) for arcs in frames)
     tol = 2.0
-    combos = _box_combos(arcs, params, tol) if box_mode else _full_combos(arcs, params, tol)
+    parts, offset = [], 0
+    for arcs in frames:
+        if len(arcs.quadrant) >= 2:
+            combos = (_box_combos(arcs, params, tol) if box_mode
+                      else _full_combos(arcs, params, tol))
+            parts.append(np.where(combos >= 0, combos + offset, -1))
+        offset += len(arcs.quadrant)
+    empty = _Scored(np.zeros((0, 5)), np.zeros(0), np.zeros(0), n_arcs, 0)
+    combos = np.vstack(parts) if parts else np.zeros((0, 4), int)
     if not len(combos):
         return empty
+    arcs = frames[0] if len(frames) == 1 else _joined(frames)
     conic, ok = _fit(arcs, combos)
     ok &= _arc_residual_ok(arcs, combos, conic, params)
     conic = conic[ok]
@@ -714,6 +781,18 @@ def _candidates(e: _Edges, params: EllipseFitParams, box_mode: bool,
     geo = geo[ok]
     support, visible = _support(geo, e, n_samples=64)
     return _Scored(geo, support, visible, n_arcs, n_candidates)
+
+
+def _joined(frames: list[_Arcs]) -> _Arcs:
+    """The arcs of several frames of one edge map as one set (indices run on frame by frame);
+    only the fit-related fields are used afterwards, and they share origin and scale."""
+    return _Arcs(np.concatenate([a.quadrant for a in frames]),
+                 np.vstack([a.bbox for a in frames]),
+                 np.concatenate([a.length for a in frames]),
+                 np.vstack([a.mean for a in frames]),
+                 np.vstack([a.scatter[:-1] for a in frames] + [np.zeros((1, 6, 6))]),
+                 np.vstack([a.grad_scatter[:-1] for a in frames] + [np.zeros((1, 6, 6))]),
+                 frames[0].origin, frames[0].scale)
 
 
 def _outer_tyre_search(row: np.ndarray, e: _Edges, n_rays: int = 72
@@ -1045,7 +1124,7 @@ def fit_wheel_ellipse_detailed(image: np.ndarray, box, params: EllipseFitParams 
     scale = 0.5 * (sx + sy)
     e = _edges(crop, params)
     min_minor = max(2.0, 0.5 * params.min_axis_ratio * params.work_size)
-    scored = _candidates(e, params, box_mode=True, min_semi_minor=min_minor)
+    scored = _candidates(e, params, box_mode=True, min_semi_minor=min_minor, diagonal_too=True)
     if not len(scored.geo):
         return BoxFit(None, f'no ellipse candidates from {scored.n_arcs} arcs', scored.n_arcs,
                       scored.n_candidates)
@@ -1065,7 +1144,7 @@ def fit_wheel_ellipse_detailed(image: np.ndarray, box, params: EllipseFitParams 
     geo, support, iou = geo[top], support[top], iou[top]
     geo, support, residual, visible = _refine_batch(geo, support, e, tol=1.5)
     iou = _bbox_iou(geo, box_work)
-    score = support * iou
+    score = support * iou / (1.0 + RESIDUAL_WEIGHT * residual)
     good = ((support >= params.min_support) & (visible >= 0.5) & (iou >= 0.3)
             & (_box_overshoot(geo, box_work) <= MAX_BOX_OVERSHOOT)
             & (residual <= params.max_residual))         # working-image px

@@ -22,6 +22,7 @@ ellipses), ms per image or crop (median), as a table and optionally JSON.
 from __future__ import annotations
 
 import argparse
+import fnmatch
 import json
 import math
 from pathlib import Path
@@ -138,7 +139,8 @@ def _summary(evaluation: DetectionEvaluation, times: list[float], cpu: list[floa
 
 
 def _synthetic_wheel_crops(source: str, count: int, seed: int, synth_root: Path | None,
-                           min_visible: float = 0.5, min_axis_ratio: float = 0.1):
+                           min_visible: float = 0.5, min_axis_ratio: float = 0.1,
+                           sequences: str = '*'):
     """Yields (image, box, true ellipse, visible fraction) for `count` wheels."""
     rng = np.random.default_rng(seed)
     if source == 'wheels':
@@ -147,17 +149,20 @@ def _synthetic_wheel_crops(source: str, count: int, seed: int, synth_root: Path 
             wheel = render_wheel(rng, size=int(rng.uniform(16, 160)))
             yield wheel.image, wheel.box, wheel.ellipse, 1.0
         return
-    yield from _renderer_crops(rng, count, synth_root, min_visible, min_axis_ratio)
+    yield from _renderer_crops(rng, count, synth_root, min_visible, min_axis_ratio, sequences)
 
 
 def _renderer_crops(rng: np.random.Generator, count: int, synth_root: Path | None,
-                    min_visible: float = 0.5, min_axis_ratio: float = 0.1):
+                    min_visible: float = 0.5, min_axis_ratio: float = 0.1,
+                    sequences: str = '*'):
     """Wheels of `cyclist-state synth` sequences (ground truth via data/groundtruth.py): boxes are
     the exact ellipse's bounds + 6 % margin + up to 8 % jitter per side, like a detector's.
     Skipped, as outside the issue's range: wheels less than `min_visible` visible (occlusion,
     image border), under 16 px tall, or more edge-on than `min_axis_ratio` (the renderer draws a
     tyre as a flat ring, so at ratio 0.03 it is a 1-2 px line). The renderer's visible_fraction
-    does not count the wheel's own rider, so rear wheels seen from behind may be mostly hidden."""
+    does not count the wheel's own rider, so rear wheels seen from behind may be mostly hidden.
+    `sequences` (an fnmatch pattern on the sequence name, e.g. '*-s1??') picks a split, such as
+    one synth seed's sequences for tuning and another's as held-out."""
     from cyclist_state_ros.core.ellipse import ellipse_bounding_box
     from cyclist_state_ros.data.groundtruth import read_ground_truth
     from cyclist_state_ros.data.tdcb import tdcb_path
@@ -168,6 +173,8 @@ def _renderer_crops(rng: np.random.Generator, count: int, synth_root: Path | Non
     for truth_path in sorted((synth_root / 'groundtruth').rglob('*_groundtruth.json')):
         split = truth_path.parent.parent.name
         truth = read_ground_truth(truth_path)
+        if not fnmatch.fnmatchcase(truth.sequence, sequences):
+            continue
         for frame in truth.frames:
             image_path = tdcb_path(synth_root, 'leftImg8bit', split, truth.sequence, frame.frame)
             image = cv2.imread(str(image_path), cv2.IMREAD_COLOR)
@@ -206,7 +213,8 @@ def _crop_like_ours(gray: np.ndarray, box, params: EllipseFitParams):
 
 
 def bench_synthetic(source: str, count: int, seed: int, synth_root: Path | None,
-                    min_visible: float = 0.5, min_axis_ratio: float = 0.1) -> dict:
+                    min_visible: float = 0.5, min_axis_ratio: float = 0.1,
+                    sequences: str = '*') -> dict:
     params = EllipseFitParams()
     evaluations = {name: DetectionEvaluation() for name in DETECTORS}
     times: dict[str, list[float]] = {name: [] for name in DETECTORS}
@@ -217,7 +225,8 @@ def bench_synthetic(source: str, count: int, seed: int, synth_root: Path | None,
     buckets = {bucket: {name: DetectionEvaluation() for name in DETECTORS}
                for bucket in ('side_on', 'edge_on') + tuple(RATIO_BUCKETS) + tuple(VISIBLE_BUCKETS)
                + tuple(SEMI_MINOR_BUCKETS)}
-    crops = _synthetic_wheel_crops(source, count, seed, synth_root, min_visible, min_axis_ratio)
+    crops = _synthetic_wheel_crops(source, count, seed, synth_root, min_visible, min_axis_ratio,
+                                   sequences)
     for image, box, truth, visible in tqdm(crops, total=count, desc=f'synthetic ({source})',
                                            unit='crop'):
         ratio = truth.semi_minor / truth.semi_major
@@ -278,6 +287,9 @@ def main(argv: list[str] | None = None) -> int:
                         help='renderer crops: least visible_fraction of a wheel to evaluate it')
     parser.add_argument('--min-axis-ratio', type=float, default=0.1,
                         help='renderer crops: least semi-minor / semi-major to evaluate a wheel')
+    parser.add_argument('--sequences', default='*',
+                        help="renderer crops: only sequences whose name matches this fnmatch "
+                             "pattern (e.g. '*-s1??' for one synth seed's sequences)")
     parser.add_argument('--json', type=Path, default=None, help='write all numbers here')
     args = parser.parse_args(argv)
     _require_contrib()
@@ -292,8 +304,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.synthetic != 'none':
         report['synthetic'] = bench_synthetic(args.synthetic, args.crops, args.seed,
                                               args.synth_root, args.min_visible,
-                                              args.min_axis_ratio)
+                                              args.min_axis_ratio, args.sequences)
         report['synthetic_selection'] = {'min_visible': args.min_visible,
+                                         'sequences': args.sequences,
                                          'min_axis_ratio': args.min_axis_ratio,
                                          'min_height_px': 16}
         report['synthetic_source'] = args.synthetic
