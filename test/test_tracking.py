@@ -159,3 +159,99 @@ def test_particle_turn_noise_is_its_own_parameter():
     lively = omega_std(particle_turn_accel_sigma=0.3, turn_accel_sigma=0.01)
     assert quiet == pytest.approx(0.01, rel=0.2)  # sigma * sqrt(1 s)
     assert lively == pytest.approx(0.3, rel=0.2)
+
+
+def _position_measurement(xy, sigma=0.05, heading=math.nan, heading_sigma=math.inf):
+    from cyclist_state_ros.core.cyclist_association import CyclistMeasurement
+    return CyclistMeasurement(
+        xy=np.asarray(xy, dtype=float), cov=sigma ** 2 * np.eye(2), heading=heading,
+        heading_sigma=heading_sigma, heading_mod_pi=False, candidates=np.zeros(0),
+        candidate_sigma=math.inf, wheel_bearing=np.zeros(2), wheel_ratio=np.ones(2),
+        wheel_ratio_sigma=np.full(2, 0.1), wheel_cos_elevation=np.ones(2), wheel_indices=(0, 1))
+
+
+def _ride(params, omega, seconds=3.0, speed=4.0, sigma=0.05, seed=0):
+    """A ConstantVelocityKalman fed positions of a rider turning at omega (rad/s) from (10, 0)
+    heading +x; returns the filter and its (velocity error, steady-model weight) per step."""
+    from cyclist_state_ros.core.tracking import ConstantVelocityKalman
+    rng = np.random.default_rng(seed)
+    filt = ConstantVelocityKalman(_position_measurement((10.0, 0.0), sigma), params)
+    out = []
+    x, y, h, dt = 10.0, 0.0, 0.0, 0.1
+    for _ in range(int(round(seconds / dt))):
+        h += omega * dt
+        x += speed * dt * math.cos(h)
+        y += speed * dt * math.sin(h)
+        filt.predict(dt)
+        filt.update(_position_measurement(np.array([x, y]) + rng.normal(0, sigma, 2), sigma))
+        v_true = speed * np.array([math.cos(h), math.sin(h)])
+        out.append((float(np.linalg.norm(filt.mean_cov()[0][2:] - v_true)), float(filt.mu[0])))
+    return filt, out
+
+
+def test_imm_weights_the_steady_model_for_a_steady_rider_and_the_manoeuvring_one_in_a_turn():
+    params = FilterParams(heading_update=False)
+    filt, steady = _ride(params, omega=0.0)
+    assert len(filt.models) == 2
+    assert np.mean([mu for _, mu in steady[-10:]]) > 0.6
+    assert steady[-1][0] < 0.3
+    _, turning = _ride(params, omega=0.8)  # 3.2 m/s^2 lateral: a tight turn
+    assert np.mean([mu for _, mu in turning[-10:]]) < 0.4
+    # The mixture follows the turn much better than its steady model would on its own.
+    one_steady = FilterParams(heading_update=False, manoeuvre_accel_sigma=0.0,
+                              accel_sigma=params.steady_accel_sigma)
+    filt1, alone = _ride(one_steady, omega=0.8)
+    assert len(filt1.models) == 1
+    assert np.median([e for e, _ in turning[10:]]) < 0.5 * np.median([e for e, _ in alone[10:]])
+
+
+def test_imm_mixture_covariance_holds_the_spread_between_the_models():
+    filt, _ = _ride(FilterParams(heading_update=False), omega=0.8, seconds=1.0)
+    x, p = filt.mean_cov()
+    xs = np.array([m.x for m in filt.models])
+    assert np.allclose(x, filt.mu @ xs)
+    for m in filt.models:  # each model's own covariance is no larger than the mixture's
+        assert np.all(np.linalg.eigvalsh(p - filt.mu.max() * m.P) > -1e-9)
+
+
+def test_new_track_velocity_prior_lies_along_a_measured_heading():
+    from cyclist_state_ros.core.tracking import velocity_prior
+    params = FilterParams()
+    iso = velocity_prior(_position_measurement((10.0, 0.0)), params)
+    assert np.allclose(iso, params.init_speed_sigma ** 2 * np.eye(2))
+    vague = velocity_prior(_position_measurement((10.0, 0.0), heading=0.3, heading_sigma=1.0),
+                           params)
+    assert np.allclose(vague, iso)
+    sharp = velocity_prior(_position_measurement((10.0, 0.0), heading=math.pi / 2,
+                                                 heading_sigma=0.02), params)
+    evals, evecs = np.linalg.eigh(sharp)
+    assert evals[1] == pytest.approx(params.init_speed_sigma ** 2)
+    assert abs(evecs[1, 1]) == pytest.approx(1.0)  # the wide axis is the heading (+y)
+    across = params.init_speed_sigma * math.sin(math.hypot(0.02, params.heading_weave_sigma))
+    assert evals[0] == pytest.approx(max(across, params.init_across_speed_sigma) ** 2)
+
+
+def test_rider_weave_widens_the_heading_measurement():
+    """The same heading measurement 0.05 rad off the motion turns the velocity less when the
+    frame's heading is known to swing about the motion (heading_weave_sigma)."""
+    from cyclist_state_ros.core.tracking import ConstantVelocityKalman
+
+    def turned(weave: float) -> float:
+        params = FilterParams(heading_weave_sigma=weave, manoeuvre_accel_sigma=0.0)
+        filt = ConstantVelocityKalman(_position_measurement((10.0, 0.0)), params)
+        for k in range(1, 11):  # settle at 4 m/s along +x
+            filt.predict(0.1)
+            filt.update(_position_measurement((10.0 + 0.4 * k, 0.0)))
+        before = filt.heading()
+        filt.predict(0.1)
+        filt.update(_position_measurement((14.4, 0.0), heading=0.05, heading_sigma=0.02))
+        return filt.heading() - before
+
+    assert 0 < turned(0.3) < 0.5 * turned(0.0)
+
+
+def test_imm_parameters_are_checked():
+    with pytest.raises(ValueError, match='manoeuvre_switch_prob'):
+        FilterParams(manoeuvre_switch_prob=0.0)
+    with pytest.raises(ValueError, match='steady_accel_sigma'):
+        FilterParams(steady_accel_sigma=0.0)
