@@ -75,6 +75,9 @@ MAX_BOX_OVERSHOOT = 1.2
 # contour, not a blurred mix of tyre, rim and leg edges). Renderer crops of synth seeds 200 and
 # 400 (tuning): F 0.865 / 0.809 without, 0.878 / 0.809 with 1, 0.884 / 0.809 with 2 and 4.
 RESIDUAL_WEIGHT = 2.0
+# Box mode refines (and then ranks) this many distinct best candidates; renderer crops (seeds
+# 200, 400) score the same with 4, 6, 8 and 12, and each fewer saves refinement time.
+N_REFINED = 6
 # A concentric larger ellipse (tyre outside the rim) wins with this fraction of the best support:
 # the tyre's outer edge is often weaker (dark rubber on dark road) than the tyre/rim edge.
 OUTER_MIN_RELATIVE_SUPPORT = 0.65
@@ -316,28 +319,29 @@ def _arcs(e: _Edges, params: EllipseFitParams, diagonal: bool = False) -> _Arcs:
     h, w = e.edges.shape
     gx, gy = e.dx.astype(np.int32), e.dy.astype(np.int32)
     sign = np.sign((gx + gy) * (gy - gx)) if diagonal else np.sign(gx * gy)
-    labels_all = np.zeros((h, w), np.int32)
-    n_total = 0
-    stats_all = []
-    for s in (1, -1):
-        mask = ((e.edges > 0) & (sign == s)).astype(np.uint8)
-        # Junctions split arcs from spokes, frames and texture that touch them.
-        mask[_junctions(mask)] = 0
-        n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8,
-                                                                ltype=cv2.CV_32S)
-        if n > 1:
-            labels_all[labels > 0] = labels[labels > 0] + n_total
-            n_total += n - 1
-            stats_all.append(stats[1:])
-    ys, xs = np.nonzero(labels_all)
-    lab = labels_all[ys, xs] - 1
+    # Both sign classes in one image, the negative one below the positive one with a zero row
+    # between, so one junction pass and one labelling serve both.
+    edge = e.edges > 0
+    mask = np.zeros((2 * h + 1, w), np.uint8)
+    mask[:h] = edge & (sign > 0)
+    mask[h + 1:] = edge & (sign < 0)
+    # Junctions split arcs from spokes, frames and texture that touch them.
+    mask[_junctions(mask)] = 0
+    n_total, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8,
+                                                                 ltype=cv2.CV_32S)
+    n_total -= 1
     origin = (w / 2.0, h / 2.0)
     scale = max(w, h) / 2.0
     empty = _Arcs(np.zeros(0, int), np.zeros((0, 4)), np.zeros(0, int), np.zeros((0, 2)),
                   np.zeros((1, 6, 6)), np.zeros((1, 6, 6)), origin, scale)
     if n_total == 0:
         return empty
-    stats = np.vstack(stats_all).astype(float)
+    ys, xs = np.nonzero(labels)
+    lab = labels[ys, xs] - 1
+    below = ys > h
+    ys = np.where(below, ys - (h + 1), ys)
+    stats = stats[1:].astype(float)
+    stats[:, cv2.CC_STAT_TOP] -= np.where(stats[:, cv2.CC_STAT_TOP] > h, h + 1, 0)
     length = stats[:, cv2.CC_STAT_AREA].astype(int)
     keep = length >= params.min_arc_length
     safe = np.maximum(length, 1)
@@ -380,18 +384,31 @@ def _arcs(e: _Edges, params: EllipseFitParams, diagonal: bool = False) -> _Arcs:
     u = (xs - origin[0]) / scale
     v = (ys - origin[1]) / scale
     d = _design(u, v)
-    zeros, ones = np.zeros_like(u), np.ones_like(u)
-    gu = np.stack([2 * u, v, zeros, ones, zeros, zeros], axis=1)
-    gv = np.stack([zeros, u, 2 * v, zeros, ones, zeros], axis=1)
     starts = np.r_[0, np.nonzero(np.diff(lab))[0] + 1]
     n = idx.size
     scatter = np.zeros((n + 1, 6, 6))
-    grad = np.zeros((n + 1, 6, 6))
     scatter[:n] = np.add.reduceat(d[:, :, None] * d[:, None, :], starts, axis=0)
-    grad[:n] = np.add.reduceat(gu[:, :, None] * gu[:, None, :] + gv[:, :, None] * gv[:, None, :],
-                               starts, axis=0)
     return _Arcs(quadrant[idx], np.stack([x_min, y_min, x_max, y_max], 1)[idx], length[idx],
-                 np.stack([mx, my], 1)[idx], scatter, grad, origin, scale)
+                 np.stack([mx, my], 1)[idx], scatter, _gradient_scatter(scatter), origin, scale)
+
+
+def _gradient_scatter(scatter: np.ndarray) -> np.ndarray:
+    """(k, 6, 6) sums of gu gu^T + gv gv^T over each arc's points, where gu = d(design)/du =
+    (2u, v, 0, 1, 0, 0) and gv = (0, u, 2v, 0, 1, 0): every entry is one of the sums of u^2, uv,
+    v^2, u, v, 1 that the design scatter's last column already holds."""
+    suu, suv, svv, su, sv, n = (scatter[:, k, 5] for k in range(6))
+    grad = np.zeros_like(scatter)
+    grad[:, 0, 0] = 4 * suu
+    grad[:, 0, 1] = grad[:, 1, 0] = 2 * suv
+    grad[:, 0, 3] = grad[:, 3, 0] = 2 * su
+    grad[:, 1, 1] = suu + svv
+    grad[:, 1, 2] = grad[:, 2, 1] = 2 * suv
+    grad[:, 1, 3] = grad[:, 3, 1] = sv
+    grad[:, 1, 4] = grad[:, 4, 1] = su
+    grad[:, 2, 2] = 4 * svv
+    grad[:, 2, 4] = grad[:, 4, 2] = 2 * sv
+    grad[:, 3, 3] = grad[:, 4, 4] = n
+    return grad
 
 
 # ---------------------------------------------------------------------------------------------
@@ -1140,7 +1157,7 @@ def fit_wheel_ellipse_detailed(image: np.ndarray, box, params: EllipseFitParams 
     geo, support, iou = scored.geo[usable], scored.support[usable], iou[usable]
     prior = support * iou
     top = _distinct_best(geo, prior, 64)
-    top = top[_cluster(geo[top], prior[top])[:12]]
+    top = top[_cluster(geo[top], prior[top])[:N_REFINED]]
     geo, support, iou = geo[top], support[top], iou[top]
     geo, support, residual, visible = _refine_batch(geo, support, e, tol=1.5)
     iou = _bbox_iou(geo, box_work)
