@@ -328,3 +328,23 @@ def test_edge_on_wheel_in_a_thin_box_is_fitted_tightly():
     fitted = fit_wheel_ellipse(w.image, w.box)
     assert fitted is not None
     assert ellipse_overlap(fitted.ellipse, w.ellipse) >= 0.8
+
+
+def test_faint_tyre_matching_the_box_needs_less_support(monkeypatch):
+    # A tyre whose edge shows on 4 x 30 degrees only (support ~0.4 < min_support 0.45), in a
+    # box that fits it: taken because its bounds match the box; not taken without that rule.
+    from cyclist_state_ros.core import ellipse_fit
+    image = np.full((200, 200), 128, np.uint8)
+    for k in range(4):
+        middle = 45 + 90 * k
+        cv2.ellipse(image, (100 * 16, 100 * 16), (40 * 16, 30 * 16), 0, middle - 15,
+                    middle + 15, 70, 3, cv2.LINE_AA, 4)
+    image = cv2.GaussianBlur(image, (0, 0), 1.0)
+    truth = Ellipse(100, 100, 41.5, 31.5, 0.0)
+    box = (100 - 41.5, 100 - 31.5, 100 + 41.5, 100 + 31.5)
+    fitted = fit_wheel_ellipse(image, box)
+    assert fitted is not None and ellipse_overlap(fitted.ellipse, truth) > 0.9
+    assert fitted.support < EllipseFitParams().min_support
+    monkeypatch.setattr(ellipse_fit, 'BOX_MATCH_IOU', 1.01)
+    refused = fit_wheel_ellipse_detailed(image, box)
+    assert refused.ellipse is None and 'min_support' in refused.reason

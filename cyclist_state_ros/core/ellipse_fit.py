@@ -40,7 +40,8 @@ Steps, all vectorised over arcs and candidates:
    upright edge-on pick spanning < 70 % of the box height (a leg hides the rest) is lengthened
    along its major axis to the box's top and bottom, its support scaled by the span.
    Candidates more than 20 % wider or taller than the box are not taken.
-   None, with the reason, when nothing is supported well enough.
+   None, with the reason, when nothing is supported well enough: min_support, or 0.75 x
+   min_support for a candidate whose bounds match the box (IoU >= 0.7; a faint tyre).
 
 Box mode (`fit_wheel_ellipse`) works on the box plus a margin, resized so that its longer side is
 `work_size` px (small crops are upscaled; thin edge-on boxes keep their short side >= work_size/3).
@@ -75,6 +76,13 @@ MAX_BOX_OVERSHOOT = 1.2
 # contour, not a blurred mix of tyre, rim and leg edges). Renderer crops of synth seeds 200 and
 # 400 (tuning): F 0.865 / 0.809 without, 0.878 / 0.809 with 1, 0.884 / 0.809 with 2 and 4.
 RESIDUAL_WEIGHT = 2.0
+# A refined candidate whose bounds match the box (IoU >= BOX_MATCH_IOU) is accepted with
+# BOX_MATCH_SUPPORT_FACTOR x min_support: a faint tyre (grey rubber on grey road, Canny keeps
+# a third of its edge) that fills the detector's box is still the wheel. Renderer crops, seeds
+# 400 / 200 (tuning): F 0.809 / 0.884 without; 0.816 / 0.895 with IoU 0.7 and support 0.3-0.35
+# (0.8: 0.813 / 0.895; 0.6: 0.818 / 0.895).
+BOX_MATCH_IOU = 0.7
+BOX_MATCH_SUPPORT_FACTOR = 0.75
 # Box mode refines (and then ranks) this many distinct best candidates; renderer crops (seeds
 # 200, 400) score the same with 4, 6, 8 and 12, and each fewer saves refinement time.
 N_REFINED = 6
@@ -1162,12 +1170,17 @@ def fit_wheel_ellipse_detailed(image: np.ndarray, box, params: EllipseFitParams 
     geo, support, residual, visible = _refine_batch(geo, support, e, tol=1.5)
     iou = _bbox_iou(geo, box_work)
     score = support * iou / (1.0 + RESIDUAL_WEIGHT * residual)
-    good = ((support >= params.min_support) & (visible >= 0.5) & (iou >= 0.3)
+    backed = ((support >= params.min_support)
+              | ((support >= BOX_MATCH_SUPPORT_FACTOR * params.min_support)
+                 & (iou >= BOX_MATCH_IOU)))
+    good = (backed & (visible >= 0.5) & (iou >= 0.3)
             & (_box_overshoot(geo, box_work) <= MAX_BOX_OVERSHOOT)
             & (residual <= params.max_residual))         # working-image px
     if not good.any():
         return BoxFit(None, f'best support {support.max():.2f} < min_support '
-                      f'{params.min_support:.2f}', scored.n_arcs, scored.n_candidates)
+                      f'{params.min_support:.2f} (or < '
+                      f'{BOX_MATCH_SUPPORT_FACTOR * params.min_support:.2f} with bounds matching '
+                      f'the box)', scored.n_arcs, scored.n_candidates)
     best = int(np.argmax(np.where(good, score, -1.0)))
     # Tyre vs rim: prefer the largest well-supported ellipse concentric with the best one.
     # The tyre ring's two contours share centre, shape and orientation; the outer one is
