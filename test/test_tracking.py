@@ -255,3 +255,17 @@ def test_imm_parameters_are_checked():
         FilterParams(manoeuvre_switch_prob=0.0)
     with pytest.raises(ValueError, match='steady_accel_sigma'):
         FilterParams(steady_accel_sigma=0.0)
+
+
+def test_turn_rate_is_measured_on_the_responsive_model():
+    """In a turn the manoeuvring model's heading lags the truth less than the mixture's, and
+    that is the heading a track's turn rate is fitted to."""
+    params = FilterParams(heading_update=False)
+    filt, _ = _ride(params, omega=0.6, seconds=1.0)
+    truth = 0.6 * 1.0
+    assert abs(filt.responsive_heading() - truth) < abs(filt.heading() - truth)
+    from cyclist_state_ros.core.cyclist_association import TrackLife, TrackLifeParams
+    from cyclist_state_ros.core.tracking import Track
+    track = Track(id='t', filter=filt, life=TrackLife(TrackLifeParams()), updates=10)
+    track.record_speed(1.0)
+    assert track.heading_history[-1][1] == pytest.approx(filt.responsive_heading())

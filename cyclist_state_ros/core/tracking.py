@@ -364,6 +364,14 @@ class ConstantVelocityKalman:
             return math.atan2(vy, vx)
         return self.last_heading
 
+    def responsive_heading(self) -> float:
+        """The heading of the quickest model (the manoeuvring one of an IMM): a turn rate is
+        measured on it, without the steady model's lag at the start of a turn."""
+        vx, vy = self.models[-1].x[2:]
+        if math.hypot(vx, vy) > self.params.min_speed_for_heading:
+            return math.atan2(vy, vx)
+        return self.heading()
+
     def mean_motion(self) -> MotionSamples:
         x = self.x
         return MotionSamples(x[None, :2].copy(), np.array([math.atan2(x[3], x[2])]),
@@ -731,7 +739,9 @@ class Track:
             return  # a new track's speed is still converging from its prior, not accelerating
         mean, _ = self.filter.mean_cov()
         self.speed_history.append((time, math.hypot(mean[2], mean[3])))
-        self.heading_history.append((time, self.filter.heading() + self.ego_yaw))
+        heading = (self.filter.responsive_heading()
+                   if isinstance(self.filter, ConstantVelocityKalman) else self.filter.heading())
+        self.heading_history.append((time, heading + self.ego_yaw))
 
     def acceleration(self, window: int = 8, min_span_s: float = 0.3) -> tuple[float, float]:
         """Least-squares slope of the last `window` speeds and its std (0, inf when too few)."""
