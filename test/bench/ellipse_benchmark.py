@@ -35,8 +35,8 @@ from tqdm import tqdm
 
 from cyclist_state_ros.core.ellipse_fit import (EllipseFitParams, detect_ellipses,
                                                 fit_wheel_ellipse, to_gray)
-from cyclist_state_ros.core.ellipse_metrics import (DetectionEvaluation, gt_file_name,
-                                                    read_gt_file)
+from cyclist_state_ros.core.ellipse_metrics import (DEFAULT_OVERLAP, DetectionEvaluation,
+                                                    DetectionScore, gt_file_name, read_gt_file)
 from cyclist_state_ros.core.types import Ellipse
 
 DEFAULT_REAL = Path(__file__).resolve().parents[2] / '..' / 'shared' / 'data' / 'ellipse_bench'
@@ -260,6 +260,13 @@ def bench_synthetic(source: str, count: int, seed: int, synth_root: Path | None,
     for name in DETECTORS:
         out[name]['by_bucket'] = {bucket: buckets[bucket][name].main.as_dict()
                                   for bucket in buckets if buckets[bucket][name].main.n_gt}
+        # Also the score without the wheels whose true semi-minor axis is < 3 px (at overlap
+        # 0.8 it must be right to ~0.3 px: edge-on slivers of 1-2 px, most behind a leg).
+        answerable = [buckets[b][name].main for b in SEMI_MINOR_BUCKETS if b != 'semi_minor_0-3px']
+        total = DetectionScore(DEFAULT_OVERLAP, sum(a.n_true_positive for a in answerable),
+                               sum(a.n_detected for a in answerable),
+                               sum(a.n_gt for a in answerable))
+        out[name]['semi_minor_3px_up'] = total.as_dict()
     return out
 
 
@@ -313,7 +320,9 @@ def main(argv: list[str] | None = None) -> int:
         _print_table(f'synthetic wheel crops ({args.synthetic}, {args.crops}, seed {args.seed})',
                      report['synthetic'], 'ms_per_crop')
         for name, r in report['synthetic'].items():
-            print(f'  {name}:')
+            a = r['semi_minor_3px_up']
+            print(f'  {name}: F without semi-minor < 3 px {a["f_measure"]:.3f} '
+                  f'({a["n_gt"]} crops)')
             for bucket, v in r['by_bucket'].items():
                 print(f'    {bucket:24s} F {v["f_measure"]:.3f} (P {v["precision"]:.3f} '
                       f'R {v["recall"]:.3f}, {v["n_gt"]} crops)')
