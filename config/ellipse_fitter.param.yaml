@@ -6,7 +6,7 @@
     image_topic: /camera/image_raw
     wheels_topic: /cyclist/wheels
     ellipses_topic: /cyclist/ellipses
-    debug_topic: /cyclist/debug_image
+    debug_topic: ~/debug_image         # private; /cyclist/debug_image is debug_overlay's
     image_reliability: best_effort     # best_effort | reliable
     debug_image: false                 # publish the overlay on debug_topic
     queue_size: 10                     # messages kept per input while unmatched [1, 100]

@@ -36,7 +36,8 @@ def test_box_mode_and_full_image_mode(wheel_set, tmp_path, capsys):
     out = tmp_path / 'boxes.json'
     assert main(['evaluate', 'ellipses', '--images', str(wheel_set / 'images'),
                  '--gt', str(wheel_set / 'gt'), '--boxes', str(wheel_set / 'via_region_data.json'),
-                 '--json', str(out), '--overlay', str(tmp_path / 'overlay')]) == 0
+                 '--json', str(out), '--overlay', str(tmp_path / 'overlay'),
+                 '--plot', str(tmp_path / 'curve.png')]) == 0
     result = json.loads(out.read_text())
     assert KEYS | {'ms_per_box'} <= set(result)
     assert result['mode'] == 'boxes' and result['n_boxes'] == 3
@@ -44,6 +45,7 @@ def test_box_mode_and_full_image_mode(wheel_set, tmp_path, capsys):
     assert result['f_measure'] == 1.0
     assert [c['threshold'] for c in result['curve']][0] == 0.5
     assert len(list((tmp_path / 'overlay').glob('*.png'))) == 3
+    assert cv2.imread(str(tmp_path / 'curve.png')) is not None
     assert 'precision 1.000 recall 1.000' in capsys.readouterr().out
 
     out = tmp_path / 'full.json'

@@ -19,16 +19,14 @@ from cyclist_state_ros.core.types import WheelDetection, WHEEL_REAR
 from cyclist_state_ros.nodes.common import array_to_image_msg, image_qos, result_qos
 
 sys.path.insert(0, str(Path(__file__).resolve().parent / 'helpers'))
-from ros_probe import RosProbe  # noqa: E402
+from ros_probe import RosProbe, reported_errors  # noqa: E402
 from sensor_msgs.msg import Image  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 
 
 def errors(diagnostics: list[DiagnosticArray], key: str) -> int:
-    values = [int(kv.value) for d in diagnostics for s in d.status
-              if 'ellipse' in s.name for kv in s.values if kv.key == f'errors.{key}']
-    return max(values, default=0)
+    return reported_errors(diagnostics, 'ellipse_fitter', key)
 
 
 def test_node_fits_matched_pairs_and_survives_bad_input():
@@ -50,7 +48,7 @@ def test_node_fits_matched_pairs_and_survives_bad_input():
             wheels_pub = n.create_publisher(WheelDetectionArray, '/cyclist/wheels', result_qos())
             sub = n.create_subscription(WheelEllipseArray, '/cyclist/ellipses', received.append,
                                         result_qos())
-            n.create_subscription(Image, '/cyclist/debug_image', overlays.append, 2)
+            n.create_subscription(Image, '/ellipse_fitter/debug_image', overlays.append, 2)
             n.create_subscription(DiagnosticArray, '/diagnostics', diagnostics.append, 10)
             alive = lambda: node.poll() is None or pytest.fail(  # noqa: E731
                 f'node exited: {node.stdout.read()}')

@@ -24,11 +24,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--json', type=Path, default=None, help='write the results here')
     parser.add_argument('--overlay', type=Path, default=None,
                         help='write each image with truth (green) and detections (red) here')
+    parser.add_argument('--plot', type=Path, default=None, metavar='OUT.png',
+                        help='plot precision, recall and F-measure over the overlap threshold')
 
 
 def run(args: argparse.Namespace) -> int:
     import json
-    import math
     import time
 
     import cv2
@@ -39,9 +40,12 @@ def run(args: argparse.Namespace) -> int:
                                                     fit_wheel_ellipse, to_gray)
     from cyclist_state_ros.core.ellipse_metrics import (DetectionEvaluation, gt_file_name,
                                                         read_gt_file)
+    from cyclist_state_ros.core.overlay import draw_ellipse
 
     if not 0.0 < args.overlap <= 1.0:
         raise ValueError(f'--overlap {args.overlap} must be in (0, 1]')
+    if args.plot is not None and args.plot.suffix.lower() != '.png':
+        raise ValueError(f'--plot {args.plot}: plots are written as .png')
     from cyclist_state_ros.data.tdcb import list_images
 
     images = list_images(args.images, '--images')
@@ -94,9 +98,7 @@ def run(args: argparse.Namespace) -> int:
             canvas = image.copy()
             for color, ellipses in (((0, 255, 0), truths), ((0, 0, 255), found)):
                 for e in ellipses:
-                    cv2.ellipse(canvas, (round(e.center_x * 16), round(e.center_y * 16)),
-                                (round(e.semi_major * 16), round(e.semi_minor * 16)),
-                                math.degrees(e.angle), 0, 360, color, 1, cv2.LINE_AA, 4)
+                    draw_ellipse(canvas, e, color)
             cv2.imwrite(str(args.overlay / (path.stem + '_ellipses.png')), canvas)
 
     main = evaluation.main
@@ -122,4 +124,9 @@ def run(args: argparse.Namespace) -> int:
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(result, indent=2))
+    if args.plot is not None:
+        from cyclist_state_ros.plots import plot_overlap_curves
+        title = f'{args.images.name}: {len(images)} images, {main.n_gt} ellipses'
+        plot_overlap_curves({'arc-based': result['curve']}, args.plot, args.overlap, title)
+        print(f'wrote {args.plot}')
     return 0

@@ -5,7 +5,7 @@
 | in        | /camera/image_raw (image_topic)        | sensor_msgs/Image bgr8, rgb8, mono8     |
 | in        | /cyclist/wheels (wheels_topic)         | cyclist_state_msgs/WheelDetectionArray  |
 | out       | /cyclist/ellipses (ellipses_topic)     | cyclist_state_msgs/WheelEllipseArray    |
-| out       | /cyclist/debug_image (debug_topic)     | sensor_msgs/Image overlay (debug_image) |
+| out       | ~/debug_image (debug_topic)            | sensor_msgs/Image overlay (debug_image) |
 | out       | /diagnostics                           | rate, processing time, skipped inputs   |
 
 Images and detections are paired by header stamp (core.stamp_sync, queue_size and slop_s). Each
@@ -16,16 +16,15 @@ A bad image or box is counted and skipped with a throttled warning; no exception
 from __future__ import annotations
 
 from dataclasses import fields
-import math
 import time
 
-import cv2
 from rclpy.node import Node
 from sensor_msgs.msg import Image
 
 from cyclist_state_msgs.msg import WheelDetectionArray, WheelEllipseArray
 from cyclist_state_ros import conversions
 from cyclist_state_ros.core.ellipse_fit import EllipseFitParams, fit_wheel_ellipse, to_gray
+from cyclist_state_ros.core.overlay import draw_wheels
 from cyclist_state_ros.core.stamp_sync import ApproximateStampSync
 from cyclist_state_ros.core.types import WheelEllipse
 from cyclist_state_ros.nodes.common import (ImageFormatError, RELIABILITY_CHOICES,
@@ -35,20 +34,6 @@ from cyclist_state_ros.nodes.common import (ImageFormatError, RELIABILITY_CHOICE
                                             result_qos, run_node, subscription_events)
 
 _INT_PARAMS = {'min_arc_length', 'work_size', 'max_arcs_per_quadrant'}
-
-
-def draw_overlay(image, boxes, ellipses: list[WheelEllipse]):
-    """BGR copy of the image with the boxes (grey) and fitted ellipses (green) drawn."""
-    canvas = cv2.cvtColor(image, cv2.COLOR_GRAY2BGR) if image.ndim == 2 else image.copy()
-    for box in boxes:
-        cv2.rectangle(canvas, (int(box.x_min), int(box.y_min)), (int(box.x_max), int(box.y_max)),
-                      (160, 160, 160), 1)
-    for fitted in ellipses:
-        e = fitted.ellipse
-        cv2.ellipse(canvas, (int(round(e.center_x * 16)), int(round(e.center_y * 16))),
-                    (int(round(e.semi_major * 16)), int(round(e.semi_minor * 16))),
-                    math.degrees(e.angle), 0, 360, (0, 255, 0), 1, cv2.LINE_AA, 4)
-    return canvas
 
 
 class EllipseFitterNode(Node):
@@ -61,8 +46,9 @@ class EllipseFitterNode(Node):
                                    'WheelDetectionArray input', read_only=True)
         ellipses_topic = declare_str(self, 'ellipses_topic', '/cyclist/ellipses',
                                      'WheelEllipseArray output', read_only=True)
-        debug_topic = declare_str(self, 'debug_topic', '/cyclist/debug_image',
-                                  'overlay image output (when debug_image is true)',
+        # Private: /cyclist/debug_image is the debug_overlay node's whole-pipeline view.
+        debug_topic = declare_str(self, 'debug_topic', '~/debug_image',
+                                  'boxes + ellipses overlay output (when debug_image is true)',
                                   read_only=True)
         reliability = declare_str(self, 'image_reliability', 'best_effort',
                                   'image subscription QoS (best_effort matches any camera)',
@@ -140,7 +126,7 @@ class EllipseFitterNode(Node):
                 ellipses.append(fitted)
         self.publisher.publish(conversions.ellipses_to_msg(image_msg.header, ellipses))
         if self.get_parameter('debug_image').value:
-            overlay = draw_overlay(image, boxes, ellipses)
+            overlay = draw_wheels(image, boxes, ellipses)
             self.debug_publisher.publish(array_to_image_msg(overlay, image_msg.header, 'bgr8'))
         elapsed_ms = 1000.0 * (time.perf_counter() - start)
         self.diagnostics.record(elapsed_ms)

@@ -30,6 +30,7 @@ import numpy as np
 
 from cyclist_state_ros.core.camera import CameraModel
 from cyclist_state_ros.core.ellipse import ellipse_bounding_box
+from cyclist_state_ros.core.overlay import draw_ellipse
 from cyclist_state_ros.core.types import Ellipse, WHEEL_FRONT, WHEEL_REAR
 from cyclist_state_ros.data.groundtruth import CyclistTruth, EgoTruth, FrameTruth, WheelTruth
 from cyclist_state_ros.data.tdcb import list_images
@@ -605,9 +606,7 @@ def draw_ground_truth(image: np.ndarray, frame: RenderedFrame | FrameTruth,
         e: Ellipse = wt.ellipse
         color = (0, 255, 0) if wt.wheel == WHEEL_FRONT else (255, 0, 255)
         thick = max(int(round(2 * scale)), 1) if wt.visible_fraction >= 0.5 else 1
-        cv2.ellipse(out, (int(round(e.center_x * 16)), int(round(e.center_y * 16))),
-                    (int(round(e.semi_major * 16)), int(round(e.semi_minor * 16))),
-                    math.degrees(e.angle), 0, 360, color, thick, cv2.LINE_AA, 4)
+        draw_ellipse(out, e, color, thick)
     for b in boxes:
         color = (0, 200, 255) if not b.out_of_image else (0, 120, 255)
         cv2.rectangle(out, b.box[:2], b.box[2:], color, max(int(round(scale)), 1))
