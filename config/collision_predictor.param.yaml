@@ -90,7 +90,7 @@
       use_observed_turn_rate: true   # constant-velocity filter: carry the track's recent heading change over the horizon
       turn_significance: 3.0         # an observed turn rate moves the mean beyond this many stds [0, 10]
       max_observed_turn_rate: 1.0    # clip of the observed turn rate (rad/s) [0, 3]
-      turn_window: 6                 # recent track headings the turn rate is fitted to [4, 8]
+      turn_window: 8                 # recent track headings the turn rate is fitted to [4, 8]
       min_observed_turn_rate: 0.25   # slower observed heading changes are a weave, not a turn (rad/s) [0, 2]
       seed: 0                        # random seed of the motion hypotheses [0, 2.14748e+09]
     ego:

@@ -55,7 +55,7 @@ class CollisionParams:
     use_observed_turn_rate: bool = True
     turn_significance: float = 3.0    # |omega| must exceed this many stds to move the mean. 0-10.
     max_observed_turn_rate: float = 1.0  # clip of the observed turn rate, rad/s. 0-3.
-    turn_window: int = 6              # recent track headings the turn rate is fitted to. 4-8.
+    turn_window: int = 8              # recent track headings the turn rate is fitted to. 4-8.
     min_observed_turn_rate: float = 0.25  # slower heading changes are a weave, not a turn, rad/s.
     seed: int = 0                     # random seed of the hypotheses
 
