@@ -1,5 +1,6 @@
-"""Cyclist tracking in the current base_link: Kalman (constant velocity), UKF (coordinated turn)
-and particle filters behind one interface, ego-motion compensation, and the multi-cyclist tracker.
+"""Cyclist tracking in the current base_link: Kalman (constant velocity; an IMM of a steady and a
+manoeuvring rider), UKF (coordinated turn) and particle filters behind one interface, ego-motion
+compensation, and the multi-cyclist tracker.
 
 Each frame: move every track into the new base_link by the ego's motion since the last frame
 (odometry speed and yaw rate; a configured speed without odometry), predict, associate the frame's
