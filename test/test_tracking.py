@@ -269,3 +269,22 @@ def test_turn_rate_is_measured_on_the_responsive_model():
     track = Track(id='t', filter=filt, life=TrackLife(TrackLifeParams()), updates=10)
     track.record_speed(1.0)
     assert track.heading_history[-1][1] == pytest.approx(filt.responsive_heading())
+
+
+def test_imm_weights_its_models_by_the_measured_heading_too():
+    """The same positions with a frame heading turned away from the motion move weight to the
+    manoeuvring model (with the positions alone the two runs would weigh the models alike)."""
+    from cyclist_state_ros.core.tracking import ConstantVelocityKalman
+
+    def steady_weight(last_heading: float) -> float:
+        filt = ConstantVelocityKalman(_position_measurement((10.0, 0.0)), FilterParams())
+        for k in range(1, 21):  # 2 s steady at 4 m/s along +x
+            filt.predict(0.1)
+            filt.update(_position_measurement((10.0 + 0.4 * k, 0.0), heading=0.0,
+                                              heading_sigma=0.1))
+        assert filt.mu[0] > 0.6
+        filt.predict(0.1)
+        filt.update(_position_measurement((18.4, 0.0), heading=last_heading, heading_sigma=0.1))
+        return float(filt.mu[0])
+
+    assert steady_weight(0.25) < steady_weight(0.0) - 0.005
