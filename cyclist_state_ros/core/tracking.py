@@ -223,8 +223,9 @@ class ConstantVelocityKalman:
     With manoeuvre_accel_sigma > 0 it is an interacting-multiple-model (IMM) pair of such filters:
     a steady rider (steady_accel_sigma) and a manoeuvring one (turning, braking),
     mixed each step by the per-frame switch probability and weighted by how well each explains
-    the positions and the measured heading. The steady model smooths the velocity over a long window (the best 1 s
-    prediction of a weaving rider), the manoeuvring one follows a turn or a stop quickly.
+    the positions and the measured heading. The steady model smooths the velocity over a long
+    window (the best 1 s prediction of a weaving rider), the manoeuvring one follows a turn or a
+    stop quickly.
     """
 
     def __init__(self, meas: CyclistMeasurement, params: FilterParams) -> None:
@@ -333,18 +334,17 @@ class ConstantVelocityKalman:
             return
         # EKF-style update of the velocity direction, linearised at each model's velocity.
         r = resolved[1] ** 2 + self.params.heading_weave_sigma ** 2
-        likelihood = np.ones(len(self.models))
+        likelihood = np.full(len(self.models), math.nan)
         for k, kf in enumerate(self.models):
             mvx, mvy = kf.x[2:]
             s2 = mvx * mvx + mvy * mvy
             if s2 < 1e-6:
-                likelihood[:] = 1.0
-                break
+                continue  # no direction to update (nor to weigh this model by)
             h = np.array([[0.0, 0.0, -mvy / s2, mvx / s2]])
             innovation = float(wrap_angle(resolved[0] - math.atan2(mvy, mvx)))
             kf.update(np.array([h[0] @ kf.x + innovation]), R=np.array([[r]]), H=h)
             likelihood[k] = kf.likelihood
-        if len(self.models) > 1:
+        if len(self.models) > 1 and np.all(np.isfinite(likelihood)):
             # The heading weighs the models too: a frame turned beyond the weave is a manoeuvre.
             mu = self.mu * likelihood
             self.mu = mu / mu.sum() if mu.sum() > 0 else self.mu
