@@ -115,8 +115,11 @@ def test_evaluate_collision_command_on_synthetic_scenes(tmp_path):
     from cyclist_state_ros.cli import main
     out = tmp_path / 'eval.json'
     rc = main(['evaluate', 'collision', '--synth', '1', '--seed', '3', '--scenario',
-               'crossing_collision', '--filter', 'both', '--json', str(out)])
+               'crossing_collision', '--filter', 'both', '--json', str(out),
+               '--plot', str(tmp_path / 'eval.png')])
     assert rc == 0
+    import cv2
+    assert cv2.imread(str(tmp_path / 'eval.png')) is not None
     data = json.loads(out.read_text())
     for block in ('kalman', 'particle'):
         for key in ('recall', 'false_alarm_rate', 'lead_time_median_s', 'lead_time_min_s',
@@ -130,6 +133,8 @@ def test_evaluate_collision_rejects_bad_arguments(tmp_path, capsys):
     assert main(['evaluate', 'collision', '--bags', str(tmp_path / 'nope')]) == 2
     assert 'not found' in capsys.readouterr().err
     assert main(['evaluate', 'collision', '--synth', '2', '--pixel-noise', '-1']) == 2
+    assert main(['evaluate', 'collision', '--synth', '1', '--plot', 'out.jpg']) == 2
+    assert 'out.jpg' in capsys.readouterr().err
 
 
 def write_truth_bag(path: Path, truth, camera) -> None:

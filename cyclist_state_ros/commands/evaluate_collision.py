@@ -48,6 +48,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--min-lead', type=float, default=1.0,
                         help='lead time (s) a warning needs to count for recall_at_*_lead')
     parser.add_argument('--json', type=Path, default=None, help='write the summary JSON here')
+    parser.add_argument('--plot', type=Path, default=None, metavar='OUT.png',
+                        help='plot lead times, error against horizon and 1 s error against range')
 
 
 def _build_sequences(args: argparse.Namespace):
@@ -82,6 +84,8 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f'--pixel-noise must be >= 0, got {args.pixel_noise}')
     if not 0.0 <= args.min_visible <= 1.0:
         raise ValueError(f'--min-visible must be in [0, 1], got {args.min_visible}')
+    if args.plot is not None and args.plot.suffix.lower() != '.png':
+        raise ValueError(f'--plot {args.plot}: plots are written as .png')
     filters = {'both': ['kalman', 'particle'], 'all': ['kalman', 'kalman_ct', 'particle']}.get(
         args.filter, [args.filter])
     base = load_predictor_params(args.params)
@@ -159,6 +163,13 @@ def run(args: argparse.Namespace) -> int:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(out, indent=2, allow_nan=False, default=str))
         print(f'wrote {args.json}')
+    if args.plot is not None:
+        from cyclist_state_ros.plots import plot_collision_evaluation
+        source = f'{args.synth} synthetic scenes (seed {args.seed})' if args.synth is not None \
+            else str(args.bags)
+        plot_collision_evaluation(results, args.plot, args.min_lead,
+                                  f'{source}, {args.source} ellipses')
+        print(f'wrote {args.plot}')
     return 130 if interrupted else 0
 
 

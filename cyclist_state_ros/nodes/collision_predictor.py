@@ -26,18 +26,15 @@ from sensor_msgs.msg import CameraInfo
 
 from cyclist_state_msgs.msg import CollisionWarningArray, CyclistStateArray, WheelEllipseArray
 from cyclist_state_ros import conversions
-from cyclist_state_ros.core.camera import CameraModel, tdcb_default_camera
+from cyclist_state_ros.core.camera import CameraModel
 from cyclist_state_ros.core.collision import CollisionPredictor
 from cyclist_state_ros.core.predictor_params import (PARAMETERS, default_value,
                                                      predictor_params)
 from cyclist_state_ros.core.tracking import FILTERS, CyclistTracker, FrameInput
-from cyclist_state_ros.nodes.common import (StageDiagnostics, declare_bool, declare_float,
-                                            declare_int, declare_str, publisher_events,
-                                            result_qos, run_node, subscription_events)
-
-# TDCB's left camera: the default mounting when no parameters say otherwise.
-_MOUNT = tdcb_default_camera()
-
+from cyclist_state_ros.nodes.common import (StageDiagnostics, declare_bool,
+                                            declare_camera_mounting, declare_float, declare_int,
+                                            declare_str, publisher_events, result_qos, run_node,
+                                            subscription_events)
 
 class CollisionPredictorNode(Node):
 
@@ -51,16 +48,7 @@ class CollisionPredictorNode(Node):
                       ('states_topic', '/cyclist/states', 'CyclistStateArray output'),
                       ('warnings_topic', '/cyclist/collision_warnings',
                        'CollisionWarningArray output'))}
-        self.mount = {
-            'x': declare_float(self, 'camera.x', _MOUNT.x, -5.0, 10.0, 'camera x in base_link (m)'),
-            'y': declare_float(self, 'camera.y', _MOUNT.y, -3.0, 3.0, 'camera y in base_link (m)'),
-            'z': declare_float(self, 'camera.z', _MOUNT.z, 0.2, 5.0, 'camera height (m)'),
-            'yaw': declare_float(self, 'camera.yaw', _MOUNT.yaw, -0.5, 0.5,
-                                 'camera yaw, positive turns left (rad)'),
-            'pitch': declare_float(self, 'camera.pitch', _MOUNT.pitch, -0.5, 0.5,
-                                   'camera pitch, positive looks down (rad)'),
-            'roll': declare_float(self, 'camera.roll', _MOUNT.roll, -0.5, 0.5,
-                                  'camera roll (rad)')}
+        self.mount = declare_camera_mounting(self)
         self.odometry_timeout = declare_float(self, 'odometry_timeout_s', 0.5, 0.0, 10.0,
                                               'older odometry is ignored (default ego speed)')
         params = predictor_params({spec.name: self._declare(spec) for spec in PARAMETERS},
