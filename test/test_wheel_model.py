@@ -137,6 +137,8 @@ def test_detector_settings_are_validated():
         WheelDetector(model=WheelNet(), score_threshold=1.5)
     with pytest.raises(ValueError, match='device'):
         DetectorSettings(device='tpu').validate()
+    with pytest.raises(ValueError, match='small_wheel_px'):
+        DetectorSettings(small_wheel_px=0.0).validate()
     with pytest.raises(FileNotFoundError, match='weights not found'):
         WheelDetector('/nonexistent/wheels.pt')
 
