@@ -43,11 +43,9 @@ class RunOptions:
 
     def __post_init__(self) -> None:
         if self.video is not None:
+            from cyclist_state_ros.data.video import check_video_path
+            self.video = check_video_path(self.video)
             self.debug_image = True
-            if Path(self.video).suffix.lower() != '.mp4':
-                raise ValueError(f'{self.video}: --video must name an .mp4 file')
-            if not Path(self.video).parent.is_dir():
-                raise ValueError(f'{self.video}: folder {Path(self.video).parent} does not exist')
         if not self.rate > 0:
             raise ValueError(f'--rate must be > 0, got {self.rate}')
         if self.params is not None and not Path(self.params).is_file():
@@ -88,6 +86,15 @@ class NodeLinks:
 
     def close(self) -> None:
         self._node.destroy_subscription(self._sub)
+
+
+def _image_rate(bag) -> float | None:
+    """The camera rate of a bag (Hz), from the log times of its first frames."""
+    from itertools import islice
+
+    from cyclist_state_ros.data.video import RATE_FRAMES, frame_rate_from_stamps
+    return frame_rate_from_stamps([m.log_time_ns for m in islice(
+        bag.messages(['/camera/image_raw']), RATE_FRAMES)])
 
 
 class GraphRun:
@@ -140,14 +147,14 @@ class GraphRun:
                 nodes.append(recorder)
             video = None
             if self.options.video is not None:
-                video = VideoRecorder(self.options.video, DEBUG_IMAGE_TOPIC)
+                video = VideoRecorder(self.options.video, DEBUG_IMAGE_TOPIC,
+                                      fps=_image_rate(bag) if bag is not None else None)
                 nodes.append(video)
             player = None
             if bag is not None:
-                player = BagPlayer(bag, PlayOptions(rate=self.options.rate,
-                                                    topics=tuple(t for t in bag.topics
-                                                                 if t in INPUT_TOPICS
-                                                                 or t.startswith('/ground_truth/'))),
+                played = tuple(t for t in bag.topics
+                               if t in INPUT_TOPICS or t.startswith('/ground_truth/'))
+                player = BagPlayer(bag, PlayOptions(rate=self.options.rate, topics=played),
                                    node_name='cyclist_state_player')
                 nodes.append(player)
             for n in nodes:
@@ -199,10 +206,14 @@ class GraphRun:
                 status = 1
             executor.shutdown()
             for n in nodes:
-                if isinstance(n, VideoRecorder):
-                    print(f'wrote {n.close()} frames to {self.options.video}', flush=True)
-                elif hasattr(n, 'close'):
-                    n.close()
+                try:
+                    if isinstance(n, VideoRecorder):
+                        print(f'wrote {n.close()} frames to {self.options.video}', flush=True)
+                    elif hasattr(n, 'close'):
+                        n.close()
+                except (OSError, ValueError) as exc:  # one output lost must not leak the rest
+                    print(f'error: closing {n.get_name()}: {exc}', file=sys.stderr, flush=True)
+                    status = status or 1
                 n.destroy_node()
             rclpy.try_shutdown()
         return status
@@ -225,8 +236,7 @@ class GraphRun:
         # consumer (+ the recorder). Reported on /diagnostics by StageDiagnostics.
         consumers = {topic: recording + overlay + (0 if topic == '/cyclist/states' else 1)
                      for topic in OUTPUT_TOPICS}
-        # The overlay is recorded only when it runs; the fitter's own debug publisher has
-        # nobody unless one of those listens.
+        # The overlay's image: recorded when it runs, and read by the video writer.
         consumers[DEBUG_IMAGE_TOPIC] = overlay * recording + (self.options.video is not None)
         for name in graph.nodes:
             checks.append((f'{name} connected',

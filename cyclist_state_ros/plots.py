@@ -16,10 +16,16 @@ def _pyplot():
     return plt
 
 
-def _save(fig, path: Path) -> Path:
+def check_plot_path(path: Path) -> Path:
+    """The plot's path, or ValueError naming it when it is not a .png."""
     path = Path(path)
     if path.suffix.lower() != '.png':
         raise ValueError(f'{path}: plots are written as .png')
+    return path
+
+
+def _save(fig, path: Path) -> Path:
+    path = check_plot_path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
     _pyplot().close(fig)
@@ -51,8 +57,8 @@ def plot_overlap_curves(curves: Mapping[str, Sequence[dict]], path: Path,
 
 def plot_collision_evaluation(results: Mapping[str, Sequence[SequenceResult]], path: Path,
                               min_lead_s: float = 1.0, title: str = '') -> Path:
-    """Three panels per filter: warning lead times of the colliding cyclists (misses at 0),
-    prediction error against horizon (median and 90th percentile), and the 1 s error against
+    """Three panels per filter: warning lead times of the colliding cyclists (misses counted in
+    the legend), prediction error against horizon (median and 90th percentile), and the 1 s error against
     the cyclist's range."""
     if not results:
         raise ValueError('no results to plot')

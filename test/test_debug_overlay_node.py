@@ -85,8 +85,9 @@ def test_overlay_node_joins_by_stamp_draws_and_survives_bad_input():
                                      conversions.make_header(0, 'camera_optical'))
             bad.encoding = 'yuv422'
             publish_frame(1_000_000_000, bad)
-            assert probe.spin_until(lambda: reported_errors(diagnostics, 'debug_overlay', 'bad_image') >= 1, 20,
-                                    check=alive), 'bad image not reported'
+            assert probe.spin_until(
+                lambda: reported_errors(diagnostics, 'debug_overlay', 'bad_image') >= 1, 20,
+                check=alive), 'bad image not reported'
             good = array_to_image_msg(np.full((128, 256), 90, np.uint8),
                                       conversions.make_header(0, 'camera_optical'), 'mono8')
             publish_frame(2_000_000_000, good)
@@ -100,4 +101,8 @@ def test_overlay_node_joins_by_stamp_draws_and_survives_bad_input():
             assert node.poll() is None
     finally:
         node.terminate()
-        node.communicate(timeout=20)
+        try:
+            node.communicate(timeout=20)
+        except subprocess.TimeoutExpired:
+            node.kill()
+            node.communicate()

@@ -12,7 +12,7 @@ from cyclist_state_ros.core.stamp_sync import ExactStampJoin
 from cyclist_state_ros.core.types import (LEVEL_CRITICAL, LEVEL_NONE, LEVEL_WARNING,
                                           CollisionWarning, CyclistState, Ellipse, WheelDetection,
                                           WheelEllipse)
-from cyclist_state_ros.data.video import StampedVideoWriter, VideoError
+from cyclist_state_ros.data.video import StampedVideoWriter, VideoError, frame_rate_from_stamps
 
 CAMERA = tdcb_default_camera(1024, 512)
 
@@ -92,26 +92,39 @@ def test_exact_stamp_join_completes_drops_stale_and_evicts():
         ExactStampJoin(1)
 
 
+def read_video(path):
+    video = cv2.VideoCapture(str(path))
+    frames = []
+    while (frame := video.read())[0]:
+        frames.append(frame[1])
+    return video.get(cv2.CAP_PROP_FPS), frames
+
+
 def test_video_keeps_the_stream_rate_and_fills_skipped_frames(tmp_path):
     out = tmp_path / 'overlay.mp4'
     writer = StampedVideoWriter(out)
     period = 100_000_000  # 10 Hz
-    stamps = [0, 1, 2, 4, 5]  # frame 3 skipped by some stage
+    # Frame 1 and frame 5 skipped by some stage: the rate still comes out at 10 Hz.
+    stamps = [0, 2, 3, 4, 6, 7, 8, 9, 10, 11, 12]
     for k in stamps:
-        writer.add(k * period, np.full((48, 64, 3), 40 * k, np.uint8))
+        writer.add(k * period, np.full((48, 64, 3), 20 * k, np.uint8))
     writer.add(2 * period, np.zeros((48, 64, 3), np.uint8))  # going back: ignored
     with pytest.raises(VideoError, match='size changed'):
-        writer.add(6 * period, np.zeros((32, 64, 3), np.uint8))
-    assert writer.close() == 6 and writer.fps == 10.0
-    video = cv2.VideoCapture(str(out))
-    assert video.get(cv2.CAP_PROP_FRAME_COUNT) == 6 and video.get(cv2.CAP_PROP_FPS) == 10.0
-    means = []
-    while True:
-        ok, frame = video.read()
-        if not ok:
-            break
-        means.append(frame.mean())
-    assert np.allclose(means, [0, 40, 80, 80, 160, 200], atol=4)
+        writer.add(13 * period, np.zeros((32, 64, 3), np.uint8))
+    assert writer.close() == 13 and writer.fps == 10.0
+    fps, frames = read_video(out)
+    assert fps == 10.0
+    expected = [20 * (k - 1 if k in (1, 5) else k) for k in range(13)]
+    assert np.allclose([f.mean() for f in frames], expected, atol=4)
+
+
+def test_video_with_a_given_rate_cuts_long_gaps(tmp_path):
+    writer = StampedVideoWriter(tmp_path / 'cut.mp4', fps=5.0, max_gap_s=1.0)
+    for t_s in (0.0, 0.2, 0.6, 30.0):  # 0.6: one frame filled; 30 s: a cut
+        writer.add(int(t_s * 1e9), np.zeros((16, 16, 3), np.uint8))
+    assert writer.close() == 5
+    fps, frames = read_video(tmp_path / 'cut.mp4')
+    assert fps == 5.0 and len(frames) == 5
 
 
 def test_video_rejects_bad_outputs_and_frames(tmp_path):
@@ -119,8 +132,12 @@ def test_video_rejects_bad_outputs_and_frames(tmp_path):
         StampedVideoWriter(tmp_path / 'overlay.avi')
     with pytest.raises(VideoError, match='does not exist'):
         StampedVideoWriter(tmp_path / 'missing' / 'overlay.mp4')
+    with pytest.raises(VideoError, match='outside'):
+        StampedVideoWriter(tmp_path / 'fast.mp4', fps=500.0)
     writer = StampedVideoWriter(tmp_path / 'one.mp4')
     with pytest.raises(VideoError, match='HxWx3'):
         writer.add(0, np.zeros((4, 4), np.uint8))
     writer.add(0, np.zeros((16, 16, 3), np.uint8))
     assert writer.close() == 1
+    assert frame_rate_from_stamps([5]) is None
+    assert frame_rate_from_stamps([0, 40_000_000, 120_000_000]) == 25.0

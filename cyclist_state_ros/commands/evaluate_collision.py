@@ -84,8 +84,9 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f'--pixel-noise must be >= 0, got {args.pixel_noise}')
     if not 0.0 <= args.min_visible <= 1.0:
         raise ValueError(f'--min-visible must be in [0, 1], got {args.min_visible}')
-    if args.plot is not None and args.plot.suffix.lower() != '.png':
-        raise ValueError(f'--plot {args.plot}: plots are written as .png')
+    if args.plot is not None:
+        from cyclist_state_ros.plots import check_plot_path
+        check_plot_path(args.plot)
     filters = {'both': ['kalman', 'particle'], 'all': ['kalman', 'kalman_ct', 'particle']}.get(
         args.filter, [args.filter])
     base = load_predictor_params(args.params)

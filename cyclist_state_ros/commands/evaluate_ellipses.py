@@ -44,8 +44,9 @@ def run(args: argparse.Namespace) -> int:
 
     if not 0.0 < args.overlap <= 1.0:
         raise ValueError(f'--overlap {args.overlap} must be in (0, 1]')
-    if args.plot is not None and args.plot.suffix.lower() != '.png':
-        raise ValueError(f'--plot {args.plot}: plots are written as .png')
+    if args.plot is not None:
+        from cyclist_state_ros.plots import check_plot_path
+        check_plot_path(args.plot)
     from cyclist_state_ros.data.tdcb import list_images
 
     images = list_images(args.images, '--images')

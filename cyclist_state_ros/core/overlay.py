@@ -22,6 +22,8 @@ LEVEL_COLORS = {LEVEL_NONE: (0, 200, 0), LEVEL_CAUTION: (0, 220, 255),
 BOX_COLOR = (160, 160, 160)
 ELLIPSE_COLOR = (255, 255, 0)
 _SHIFT = 4  # cv2 fixed-point bits: coordinates in 1/16 px
+# Path points nearer the camera plane than this project arbitrarily far off the image.
+MIN_DEPTH_M = 0.5
 
 
 def to_bgr_canvas(image: np.ndarray) -> np.ndarray:
@@ -40,9 +42,9 @@ def line_thickness(canvas: np.ndarray) -> int:
 
 def draw_ellipse(canvas: np.ndarray, ellipse: Ellipse, color: tuple[int, int, int],
                  thickness: int = 1) -> None:
-    scale = 1 << _SHIFT
-    cv2.ellipse(canvas, (int(round(ellipse.center_x * scale)), int(round(ellipse.center_y * scale))),
-                (int(round(ellipse.semi_major * scale)), int(round(ellipse.semi_minor * scale))),
+    s = 1 << _SHIFT
+    cv2.ellipse(canvas, (int(round(ellipse.center_x * s)), int(round(ellipse.center_y * s))),
+                (int(round(ellipse.semi_major * s)), int(round(ellipse.semi_minor * s))),
                 math.degrees(ellipse.angle), 0, 360, color, thickness, cv2.LINE_AA, _SHIFT)
 
 
@@ -78,12 +80,16 @@ def draw_wheels(image: np.ndarray, boxes: Sequence[WheelDetection],
 
 
 def project_ground_points(camera: CameraModel, xy: np.ndarray) -> np.ndarray:
-    """(N, 2) base_link road points -> (M, 2) pixels of those in front of the camera."""
+    """(N, 2) base_link road points -> (M, 2) pixels of those at least MIN_DEPTH_M in front of
+    the camera, clipped to a few image sizes around it (safe for cv2's int coordinates)."""
     xy = np.asarray(xy, dtype=float).reshape(-1, 2)
-    if len(xy) == 0:
+    points = np.column_stack([xy, np.zeros(len(xy))])
+    points = points[camera.base_to_optical(points)[:, 2] >= MIN_DEPTH_M] if len(xy) else points
+    if len(points) == 0:
         return np.zeros((0, 2))
-    uv, in_front = camera.project(np.column_stack([xy, np.zeros(len(xy))]))
-    return uv[in_front]
+    uv, _ = camera.project(points)
+    size = np.array([camera.width, camera.height], dtype=float)
+    return np.clip(uv, -4.0 * size, 5.0 * size)
 
 
 def warning_text(state_id: str, warning: CollisionWarning | None) -> str:

@@ -36,6 +36,7 @@ from cyclist_state_ros.nodes.common import (StageDiagnostics, declare_bool,
                                             declare_str, publisher_events, result_qos, run_node,
                                             subscription_events)
 
+
 class CollisionPredictorNode(Node):
 
     def __init__(self) -> None:

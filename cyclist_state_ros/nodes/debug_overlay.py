@@ -1,15 +1,15 @@
 """debug_overlay: the pipeline's results drawn over the camera image, for people to look at.
 
-| direction | topic (parameter)                                | type                                  |
-|-----------|--------------------------------------------------|---------------------------------------|
-| in        | /camera/image_raw (image_topic)                  | sensor_msgs/Image bgr8, rgb8, mono8   |
-| in        | /camera/camera_info (camera_info_topic)          | sensor_msgs/CameraInfo                |
-| in        | /cyclist/wheels (wheels_topic)                   | cyclist_state_msgs/WheelDetectionArray |
-| in        | /cyclist/ellipses (ellipses_topic)               | cyclist_state_msgs/WheelEllipseArray  |
-| in        | /cyclist/states (states_topic)                   | cyclist_state_msgs/CyclistStateArray  |
-| in        | /cyclist/collision_warnings (warnings_topic)     | cyclist_state_msgs/CollisionWarningArray |
-| out       | /cyclist/debug_image (debug_topic)               | sensor_msgs/Image bgr8 overlay        |
-| out       | /diagnostics                                     | rate, drawing time, skipped inputs    |
+| dir | topic (parameter)                            | type                                   |
+|-----|----------------------------------------------|----------------------------------------|
+| in  | /camera/image_raw (image_topic)              | sensor_msgs/Image bgr8, rgb8, mono8    |
+| in  | /camera/camera_info (camera_info_topic)      | sensor_msgs/CameraInfo                 |
+| in  | /cyclist/wheels (wheels_topic)               | cyclist_state_msgs/WheelDetectionArray |
+| in  | /cyclist/ellipses (ellipses_topic)           | cyclist_state_msgs/WheelEllipseArray   |
+| in  | /cyclist/states (states_topic)               | cyclist_state_msgs/CyclistStateArray   |
+| in  | /cyclist/collision_warnings (warnings_topic) | CollisionWarningArray                  |
+| out | /cyclist/debug_image (debug_topic)           | sensor_msgs/Image bgr8 overlay         |
+| out | /diagnostics                                 | rate, drawing time, skipped inputs     |
 
 Every stage copies the image's header, so the five inputs are joined by exact stamp
 (core.stamp_sync.ExactStampJoin); a frame some stage skipped never completes and is dropped
@@ -89,7 +89,11 @@ class DebugOverlayNode(Node):
 
     def _feed(self, stream: int, msg) -> None:
         try:
+            dropped = self.join.dropped
             joined = self.join.add(stream, conversions.stamp_to_ns(msg.header.stamp), msg)
+            if self.join.dropped > dropped:
+                self.diagnostics.count_error('incomplete_frame', 'a frame without every stage\'s '
+                                             'output was not drawn (a stage skipped it)')
             if joined is not None:
                 self._draw(*joined)
         except Exception as exc:  # noqa: BLE001 - a node callback must never raise

@@ -46,10 +46,10 @@ class Recorder(Node):
 class VideoRecorder(Node):
     """Writes an image topic (the debug overlay) to an MP4 at the stream's own rate."""
 
-    def __init__(self, out: Path, topic: str = '/cyclist/debug_image',
+    def __init__(self, out: Path, topic: str = '/cyclist/debug_image', fps: float | None = None,
                  node_name: str = 'video_recorder') -> None:
         super().__init__(node_name)
-        self.video = StampedVideoWriter(out)
+        self.video = StampedVideoWriter(out, fps)
         self.topic = topic
         self.last_stamp_ns = -1
         self.errors = 0
@@ -64,7 +64,7 @@ class VideoRecorder(Node):
                 frame = cv2.cvtColor(frame, cv2.COLOR_GRAY2BGR)
             with self._lock:
                 self.video.add(stamp_ns, frame)
-        except ValueError as exc:  # ImageFormatError, VideoError: never out of a callback
+        except (ValueError, cv2.error) as exc:  # never out of a callback
             self.errors += 1
             self.get_logger().warning(f'{self.topic} frame at {stamp_ns * 1e-9:.3f} not '
                                       f'written: {exc}', throttle_duration_sec=2.0)
