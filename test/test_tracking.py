@@ -255,6 +255,9 @@ def test_imm_parameters_are_checked():
         FilterParams(manoeuvre_switch_prob=0.0)
     with pytest.raises(ValueError, match='steady_accel_sigma'):
         FilterParams(steady_accel_sigma=0.0)
+    with pytest.raises(ValueError, match=r'must be 0 \(one model\) or > steady'):
+        FilterParams(steady_accel_sigma=0.5, manoeuvre_accel_sigma=0.3)
+    FilterParams(steady_accel_sigma=0.5, manoeuvre_accel_sigma=0.0)  # one model: fine
 
 
 def test_turn_rate_is_measured_on_the_responsive_model():

@@ -547,9 +547,18 @@ def _eigenvectors_3x3(m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     matrices (refits, the tyre search) go to LAPACK, which is faster there than the ~40 array
     operations of the closed form."""
     if len(m) <= _LAPACK_MAX_BATCH:
-        values, vectors = np.linalg.eig(m)
-        scale = np.maximum(np.abs(values), 1e-12) + np.abs(np.trace(m, axis1=1, axis2=2))[:, None]
-        return vectors.real, np.abs(values.imag) <= 1e-7 * scale
+        # LAPACK refuses NaN/inf; those rows come back as no real eigenvector (the closed form's
+        # NaNs, which callers mask).
+        finite = np.isfinite(m).all(axis=(1, 2))
+        vectors = np.full(m.shape, np.nan)
+        real = np.zeros(m.shape[:2], dtype=bool)
+        if finite.any():
+            values, vecs = np.linalg.eig(m[finite])
+            scale = (np.maximum(np.abs(values), 1e-12)
+                     + np.abs(np.trace(m[finite], axis1=1, axis2=2))[:, None])
+            vectors[finite] = vecs.real
+            real[finite] = np.abs(values.imag) <= 1e-7 * scale
+        return vectors, real
     tr = np.trace(m, axis1=1, axis2=2)
     c2 = (m[:, 0, 0] * m[:, 1, 1] - m[:, 0, 1] * m[:, 1, 0]
           + m[:, 0, 0] * m[:, 2, 2] - m[:, 0, 2] * m[:, 2, 0]
@@ -1177,10 +1186,19 @@ def fit_wheel_ellipse_detailed(image: np.ndarray, box, params: EllipseFitParams 
             & (_box_overshoot(geo, box_work) <= MAX_BOX_OVERSHOOT)
             & (residual <= params.max_residual))         # working-image px
     if not good.any():
-        return BoxFit(None, f'best support {support.max():.2f} < min_support '
-                      f'{params.min_support:.2f} (or < '
-                      f'{BOX_MATCH_SUPPORT_FACTOR * params.min_support:.2f} with bounds matching '
-                      f'the box)', scored.n_arcs, scored.n_candidates)
+        k = int(np.argmax(support))  # say why the best-supported candidate failed
+        failed = [name for name, ok in (
+            (f'support {support[k]:.2f} < min_support {params.min_support:.2f} (or < '
+             f'{BOX_MATCH_SUPPORT_FACTOR * params.min_support:.2f} with bounds matching the box)',
+             backed[k]),
+            (f'visible {visible[k]:.2f} < 0.5', visible[k] >= 0.5),
+            (f'box IoU {iou[k]:.2f} < 0.3', iou[k] >= 0.3),
+            ('overshoots the box', _box_overshoot(geo[k:k + 1], box_work)[0]
+             <= MAX_BOX_OVERSHOOT),
+            (f'residual {residual[k]:.2f} > {params.max_residual:.2f} px',
+             residual[k] <= params.max_residual)) if not ok]
+        return BoxFit(None, 'best candidate rejected: ' + '; '.join(failed), scored.n_arcs,
+                      scored.n_candidates)
     best = int(np.argmax(np.where(good, score, -1.0)))
     # Tyre vs rim: prefer the largest well-supported ellipse concentric with the best one.
     # The tyre ring's two contours share centre, shape and orientation; the outer one is

@@ -69,6 +69,10 @@ class FilterParams:
         if self.steady_accel_sigma <= 0 or self.manoeuvre_accel_sigma < 0:
             raise ValueError('steady_accel_sigma must be > 0 and manoeuvre_accel_sigma >= 0, got '
                              f'{self.steady_accel_sigma}, {self.manoeuvre_accel_sigma}')
+        if 0 < self.manoeuvre_accel_sigma <= self.steady_accel_sigma:
+            # The IMM's last model must be the quicker one (turn rates are measured on it).
+            raise ValueError(f'manoeuvre_accel_sigma ({self.manoeuvre_accel_sigma}) must be 0 '
+                             f'(one model) or > steady_accel_sigma ({self.steady_accel_sigma})')
         if not 0 < self.manoeuvre_switch_prob < 1:
             raise ValueError(f'manoeuvre_switch_prob must be in (0, 1), got '
                              f'{self.manoeuvre_switch_prob}')
@@ -139,6 +143,8 @@ class CyclistFilter(Protocol):
     def update(self, meas: CyclistMeasurement) -> None: ...
     def mean_cov(self) -> tuple[np.ndarray, np.ndarray]: ...  # (x, y, vx, vy), 4x4
     def heading(self) -> float: ...
+    # The heading a turn rate is measured on: heading() unless a model reacts quicker.
+    def responsive_heading(self) -> float: ...
     def mean_motion(self) -> MotionSamples: ...
     def samples(self, n: int, rng: np.random.Generator) -> MotionSamples: ...
 
@@ -542,6 +548,9 @@ class CoordinatedTurnUnscented:
         x = self.ukf.x
         return float(wrap_angle(x[2] + (math.pi if x[3] < 0 else 0.0)))
 
+    def responsive_heading(self) -> float:
+        return self.heading()
+
     def mean_motion(self) -> MotionSamples:
         if self.cv is not None:
             return self.cv.mean_motion()
@@ -688,6 +697,9 @@ class CoordinatedTurnParticle:
         h = self.p[:, 2]
         return math.atan2(float(self.w @ np.sin(h)), float(self.w @ np.cos(h)))
 
+    def responsive_heading(self) -> float:
+        return self.heading()
+
     def mean_motion(self) -> MotionSamples:
         mean, _ = self._moments()
         omega = float(self.w @ self.p[:, 4])
@@ -747,8 +759,7 @@ class Track:
             return  # a new track's speed is still converging from its prior, not accelerating
         mean, _ = self.filter.mean_cov()
         self.speed_history.append((time, math.hypot(mean[2], mean[3])))
-        heading = (self.filter.responsive_heading()
-                   if isinstance(self.filter, ConstantVelocityKalman) else self.filter.heading())
+        heading = self.filter.responsive_heading()
         self.heading_history.append((time, heading + self.ego_yaw))
 
     def acceleration(self, window: int = 8, min_span_s: float = 0.3) -> tuple[float, float]:
