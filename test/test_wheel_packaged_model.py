@@ -38,6 +38,6 @@ def test_packaged_model_finds_wheels_in_unseen_synthetic_frames(tmp_path):
         match = match_boxes(boxes, np.array([d.score for d in found]), image.boxes, ignore)
         pr.add(match.true_positives, match.false_positives, match.false_negatives)
     assert pr.true_positives + pr.false_negatives >= 6, 'scenes without wheels test nothing'
-    # Measured with the shipped model: 12 of 15 found, 1 false (its synthetic test F1 is ~0.78;
-    # the margin is for renderer changes, not a target).
+    # Measured with the shipped model: 15 of 15 found, 1 false (the previous model: 12 of 15; its
+    # held-out synthetic test F1 is ~0.82; the margin is for renderer changes, not a target).
     assert pr.recall >= 0.65 and pr.precision >= 0.75, pr.to_dict()
