@@ -23,10 +23,9 @@ OUTPUT_TOPICS = {'/cyclist/wheels': 'cyclist_state_msgs/msg/WheelDetectionArray'
                  '/cyclist/states': 'cyclist_state_msgs/msg/CyclistStateArray',
                  '/cyclist/collision_warnings': 'cyclist_state_msgs/msg/CollisionWarningArray'}
 DEBUG_IMAGE_TOPIC = '/cyclist/debug_image'
-# Who must be connected before the first frame goes out: (topic, subscribers expected), without
-# and with the debug overlay (which reads the camera too).
+# Who must be connected before the first frame goes out: (topic, subscribers expected); the
+# debug overlay, when it runs, reads both too.
 READY_SUBSCRIBERS = (('/camera/image_raw', 2), ('/camera/camera_info', 1))
-OVERLAY_READY_SUBSCRIBERS = (('/camera/image_raw', 3), ('/camera/camera_info', 2))
 
 
 @dataclass
@@ -227,9 +226,10 @@ class GraphRun:
         checks = [('a publisher of /cyclist/collision_warnings',
                    lambda: echo.count_publishers('/cyclist/collision_warnings') >= 1)]
         if player is not None:
-            for topic, count in OVERLAY_READY_SUBSCRIBERS if overlay else READY_SUBSCRIBERS:
+            for topic, count in READY_SUBSCRIBERS:
                 pub = player.publishers_by_topic.get(topic)
                 if pub is not None:
+                    count += overlay
                     checks.append((f'{count} subscribers on {topic}',
                                    lambda p=pub, c=count: p.get_subscription_count() >= c))
         # From each node's own side: every input it can get is matched, every output has its

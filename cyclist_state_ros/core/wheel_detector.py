@@ -207,15 +207,22 @@ def decode_outputs(out: torch.Tensor, score_threshold: float, max_detections: in
     return results
 
 
-def box_iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """(N, 4) x (M, 4) boxes -> (N, M) IoU."""
+def box_intersection(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(N, 4) x (M, 4) boxes -> (N, M) intersection areas."""
     a = np.asarray(a, dtype=float).reshape(-1, 4)
     b = np.asarray(b, dtype=float).reshape(-1, 4)
     ix = np.clip(np.minimum(a[:, None, 2], b[None, :, 2]) - np.maximum(a[:, None, 0], b[None, :, 0]),
                  0, None)
     iy = np.clip(np.minimum(a[:, None, 3], b[None, :, 3]) - np.maximum(a[:, None, 1], b[None, :, 1]),
                  0, None)
-    inter = ix * iy
+    return ix * iy
+
+
+def box_iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(N, 4) x (M, 4) boxes -> (N, M) IoU."""
+    a = np.asarray(a, dtype=float).reshape(-1, 4)
+    b = np.asarray(b, dtype=float).reshape(-1, 4)
+    inter = box_intersection(a, b)
     area_a = (a[:, 2] - a[:, 0]) * (a[:, 3] - a[:, 1])
     area_b = (b[:, 2] - b[:, 0]) * (b[:, 3] - b[:, 1])
     union = area_a[:, None] + area_b[None, :] - inter
@@ -388,11 +395,7 @@ class WheelDetector:
         boxes = all_dets.boxes
         iou = box_iou(boxes, boxes)
         area = np.maximum((boxes[:, 2] - boxes[:, 0]) * (boxes[:, 3] - boxes[:, 1]), 1e-9)
-        ix = np.clip(np.minimum(boxes[:, None, 2], boxes[None, :, 2])
-                     - np.maximum(boxes[:, None, 0], boxes[None, :, 0]), 0, None)
-        iy = np.clip(np.minimum(boxes[:, None, 3], boxes[None, :, 3])
-                     - np.maximum(boxes[:, None, 1], boxes[None, :, 1]), 0, None)
-        inside = ix * iy / area[None, :]  # [i, j]: fraction of box j inside box i
+        inside = box_intersection(boxes, boxes) / area[None, :]  # [i, j]: box j's share in i
         keep = np.ones(len(order), dtype=bool)
         for rank, i in enumerate(order):
             if not keep[i]:

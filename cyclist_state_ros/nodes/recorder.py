@@ -14,6 +14,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Image
 
 from cyclist_state_ros import conversions
+from cyclist_state_ros.core.overlay import to_bgr_canvas
 from cyclist_state_ros.data.bag import BagWriter, message_class
 from cyclist_state_ros.data.video import StampedVideoWriter
 from cyclist_state_ros.nodes.common import image_msg_to_array, image_qos
@@ -52,20 +53,16 @@ class VideoRecorder(Node):
         self.video = StampedVideoWriter(out, fps)
         self.topic = topic
         self.last_stamp_ns = -1
-        self.errors = 0
         self._lock = threading.Lock()
         self.create_subscription(Image, topic, self._on_image, image_qos('best_effort'))
 
     def _on_image(self, msg: Image) -> None:
         stamp_ns = conversions.stamp_to_ns(msg.header.stamp)
         try:
-            frame = image_msg_to_array(msg)
-            if frame.ndim == 2:
-                frame = cv2.cvtColor(frame, cv2.COLOR_GRAY2BGR)
+            frame = to_bgr_canvas(image_msg_to_array(msg))
             with self._lock:
                 self.video.add(stamp_ns, frame)
         except (ValueError, cv2.error) as exc:  # never out of a callback
-            self.errors += 1
             self.get_logger().warning(f'{self.topic} frame at {stamp_ns * 1e-9:.3f} not '
                                       f'written: {exc}', throttle_duration_sec=2.0)
         self.last_stamp_ns = max(self.last_stamp_ns, stamp_ns)
