@@ -348,3 +348,20 @@ def test_faint_tyre_matching_the_box_needs_less_support(monkeypatch):
     monkeypatch.setattr(ellipse_fit, 'BOX_MATCH_IOU', 1.01)
     refused = fit_wheel_ellipse_detailed(image, box)
     assert refused.ellipse is None and 'min_support' in refused.reason
+
+
+def test_thin_box_without_a_wheel_gives_no_ellipse():
+    # A detector box on empty road or on clutter (straight poles, texture) must stay "none",
+    # never the box's inscribed ellipse.
+    box = (20.0, 20.0, 34.0, 120.0)
+    uniform = np.full((140, 60), 128, np.uint8)
+    result = fit_wheel_ellipse_detailed(uniform, box)
+    assert result.ellipse is None and result.reason
+    rng = np.random.default_rng(5)
+    clutter = np.clip(128 + rng.normal(0, 12, (140, 60)), 0, 255).astype(np.uint8)
+    for x in (22, 27, 31):                                    # poles, a kerb line
+        cv2.line(clutter, (x, 0), (x + 2, 139), int(rng.integers(20, 90)), 1, cv2.LINE_AA)
+    cv2.line(clutter, (0, 70), (59, 75), 200, 2, cv2.LINE_AA)
+    clutter = cv2.GaussianBlur(clutter, (0, 0), 1.0)
+    result = fit_wheel_ellipse_detailed(clutter, box)
+    assert result.ellipse is None and result.reason
