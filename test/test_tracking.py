@@ -291,3 +291,69 @@ def test_imm_weights_its_models_by_the_measured_heading_too():
         return float(filt.mu[0])
 
     assert steady_weight(0.25) < steady_weight(0.0) - 0.005
+
+
+def _ratio_measurement(bearing: float, deltas, delta_sigma: float):
+    """A two-wheel measurement whose only heading cue is each wheel's axis ratio (delta)."""
+    meas = _position_measurement((20.0, -2.5))
+    meas.wheel_bearing = np.full(len(deltas), bearing)
+    meas.wheel_delta = np.asarray(deltas, dtype=float)
+    meas.wheel_delta_sigma = np.full(len(deltas), delta_sigma)
+    return meas
+
+
+def test_axis_ratio_heading_is_the_candidate_the_track_heading_picks():
+    from cyclist_state_ros.core.tracking import axis_ratio_heading
+    bearing, heading = -0.12, 0.05  # a rider ahead on the right, nearly edge-on, turning left
+    meas = _ratio_measurement(bearing, [heading - bearing, heading - bearing + 0.01], 0.01)
+    picked = axis_ratio_heading(meas, reference=0.0, reference_sigma=0.03)
+    assert picked is not None
+    assert picked[0] == pytest.approx(heading + 0.005, abs=1e-6)
+    assert picked[1] == pytest.approx(0.01 / math.sqrt(2), rel=1e-6)  # two wheels fused
+    # An uncertain track heading cannot tell bearing + delta from bearing - delta: no pick.
+    assert axis_ratio_heading(meas, reference=0.0, reference_sigma=0.3) is None
+    # A measurement without axis-ratio cues gives none either.
+    assert axis_ratio_heading(_position_measurement((20.0, -2.5)), 0.0, 0.03) is None
+
+
+def test_turn_rate_std_grows_with_the_riders_own_weave_before_the_window():
+    from cyclist_state_ros.core.tracking import Track
+
+    def rate(before) -> tuple[float, float]:
+        track = Track(id='t', filter=None, life=None)
+        for k, h in enumerate(before):
+            track.heading_history.append((0.1 * k, h))
+        n = len(before)
+        for k in range(5):  # then 0.3 rad/s for 0.4 s
+            track.heading_history.append((0.1 * (n + k), before[-1] + 0.03 * (k + 1)))
+        return track.turn_rate(5, baseline=16), track.turn_rate(5, baseline=0)
+
+    straight = [0.0] * 16
+    weave = [0.1 * math.sin(2 * math.pi * 0.1 * k / 1.2) for k in range(16)]
+    (w_s, s_s), (w_s0, s_s0) = rate(straight)
+    (w_w, s_w), (w_w0, s_w0) = rate(weave)
+    assert w_s == pytest.approx(0.3, abs=1e-6) and w_w == pytest.approx(0.3, abs=1e-6)
+    assert s_s == pytest.approx(s_s0)  # a straight ride adds no std
+    assert s_w > 3.0 * s_w0 and s_w > 0.1  # a weave of +-0.1 rad makes 0.3 rad/s insignificant
+
+
+def test_axis_ratio_heading_beats_the_pair_vector_for_an_edge_on_rider():
+    """A rider 35 m ahead, nearly edge-on, unlabelled wheels: the rear->front vector is mostly
+    range noise, the axis ratios (resolved by a reference heading) measure the heading well."""
+    from cyclist_state_ros.core.cyclist_association import pair_wheels
+    from cyclist_state_ros.core.tracking import axis_ratio_heading
+    from cyclist_state_ros.core.wheel_geometry import wheels_on_ground
+    heading = 0.15
+    scene = straight_scene((35.0, -3.0), heading, 4.0, ego_speed=4.0, duration=2.0,
+                           noise_px=1.0, seed=4, labels=False)
+    pair_errors, ratio_errors = [], []
+    for f in scene.frames:
+        meas = pair_wheels(wheels_on_ground(f.frame.ellipses, scene.camera))
+        assert len(meas) == 1 and meas[0].n_wheels == 2
+        m = meas[0]
+        pair_errors.append(abs(math.remainder(2 * (m.heading - heading), 2 * math.pi)) / 2)
+        picked = axis_ratio_heading(m, heading + 0.03, 0.03)  # a track heading 2 deg off
+        if picked is not None:
+            ratio_errors.append(abs(picked[0] - heading))
+    assert len(ratio_errors) >= 0.8 * len(pair_errors)
+    assert np.median(ratio_errors) < 0.5 * np.median(pair_errors)

@@ -77,13 +77,21 @@ class CyclistMeasurement:
     wheel_indices: tuple[int, ...]
     single_wheel_label: int = WHEEL_UNKNOWN
     single_wheel_cov: np.ndarray | None = None
+    # Per wheel |heading - bearing| folded into [0, pi/2] from the axis ratio, and its std: the
+    # heading to within the four-fold ambiguity that a track's own heading resolves.
+    wheel_delta: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    wheel_delta_sigma: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    # The rear->front vector's own heading and std (before the axis ratios are fused into
+    # heading; modulo pi as heading is); NaN, inf for a single wheel.
+    vector_heading: float = math.nan
+    vector_sigma: float = math.inf
 
     @property
     def n_wheels(self) -> int:
         return len(self.wheel_indices)
 
 
-def _circular_mean(angles: list[float], sigmas: list[float]) -> tuple[float, float]:
+def circular_mean(angles: list[float], sigmas: list[float]) -> tuple[float, float]:
     """Inverse-variance weighted mean of angles that are already close to one another."""
     w = np.array([1.0 / max(s, 1e-3) ** 2 for s in sigmas])
     a = np.asarray(angles)
@@ -98,6 +106,8 @@ def _measurement(wheels: WheelsOnGround, idx: list[int], labels: np.ndarray,
                   wheel_ratio=wheels.axis_ratio[idx].copy(),
                   wheel_ratio_sigma=wheels.ratio_sigma[idx].copy(),
                   wheel_cos_elevation=wheels.cos_elevation[idx].copy(),
+                  wheel_delta=wheels.delta[idx].copy(),
+                  wheel_delta_sigma=wheels.delta_sigma[idx].copy(),
                   candidates=wheels.heading_candidates(idx[0]),
                   candidate_sigma=float(wheels.delta_sigma[idx[0]]), wheel_indices=tuple(idx))
     if len(idx) == 1:
@@ -141,10 +151,11 @@ def _measurement(wheels: WheelsOnGround, idx: list[int], labels: np.ndarray,
         angle = float(vec_heading + diff[order[0]])
         angles.append(angle)
         sigmas.append(float(wheels.delta_sigma[w]))
-    heading, heading_sigma = _circular_mean(angles, sigmas)
+    heading, heading_sigma = circular_mean(angles, sigmas)
     return CyclistMeasurement(xy=0.5 * (wheels.xy[i] + wheels.xy[j]),
                               cov=0.25 * (wheels.cov[i] + wheels.cov[j]), heading=heading,
-                              heading_sigma=heading_sigma, heading_mod_pi=mod_pi, **common)
+                              heading_sigma=heading_sigma, heading_mod_pi=mod_pi,
+                              vector_heading=vec_heading, vector_sigma=vec_sigma, **common)
 
 
 def pair_wheels(wheels: WheelsOnGround, labels: np.ndarray | None = None,

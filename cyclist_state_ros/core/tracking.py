@@ -20,11 +20,11 @@ from filterpy.kalman import KalmanFilter, MerweScaledSigmaPoints, UnscentedKalma
 from cyclist_state_ros.core.camera import CameraModel
 from cyclist_state_ros.core.cyclist_association import (CONFIRMED, CyclistMeasurement,
                                                         PairingParams, TrackLife, TrackLifeParams,
-                                                        associate, pair_wheels)
+                                                        associate, circular_mean, pair_wheels)
 from cyclist_state_ros.core.types import (CyclistState, Ellipse, WHEEL_FRONT, WHEEL_REAR,
                                           WHEEL_UNKNOWN)
-from cyclist_state_ros.core.wheel_geometry import (WheelGeometryParams, wheels_on_ground,
-                                                   wrap_angle)
+from cyclist_state_ros.core.wheel_geometry import (WheelGeometryParams, heading_candidates,
+                                                   wheels_on_ground, wrap_angle)
 
 FILTERS = ('kalman', 'kalman_ct', 'particle')
 
@@ -56,6 +56,10 @@ class FilterParams:
     n_particles: int = 1000           # particle filter size. 50-20000.
     ct_switch_updates: int = 4        # CT starts after this many CV updates (heading known). 2-50.
     heading_update: bool = True       # geometric heading (resolved by motion) as a measurement
+    # Kalman: the axis-ratio heading (resolved by motion) is the heading measurement when it is
+    # sharper than the rear->front one; particles: a pair's vector and axis ratios are weighed
+    # separately.
+    axis_ratio_heading_update: bool = True
     # The wheels measure the bicycle frame's heading, which a weaving rider swings about the
     # direction of the mean motion: this std is added to the heading measurement's, rad. 0-0.5.
     heading_weave_sigma: float = 0.1
@@ -143,6 +147,7 @@ class CyclistFilter(Protocol):
     def update(self, meas: CyclistMeasurement) -> None: ...
     def mean_cov(self) -> tuple[np.ndarray, np.ndarray]: ...  # (x, y, vx, vy), 4x4
     def heading(self) -> float: ...
+    def heading_sigma(self) -> float: ...
     # The heading a turn rate is measured on: heading() unless a model reacts quicker.
     def responsive_heading(self) -> float: ...
     def mean_motion(self) -> MotionSamples: ...
@@ -170,13 +175,40 @@ def resolve_heading(meas: CyclistMeasurement, reference: float,
     opts, sigma = _heading_options(meas)
     if not len(opts):
         return None
+    picked = _pick_option(opts, sigma, reference, reference_sigma)
+    return None if picked is None else (picked, sigma)
+
+
+def _pick_option(opts: np.ndarray, sigma: float, reference: float,
+                 reference_sigma: float) -> float | None:
+    """The option closest to the reference; with a reference_sigma > 0 only when it lies within
+    a 3-sigma gate and every other option outside it (None otherwise)."""
     diff = np.abs(wrap_angle(opts - reference))
     order = np.argsort(diff)
     if reference_sigma > 0:
         gate = 3.0 * math.hypot(sigma, reference_sigma)
         if diff[order[0]] > gate or (len(opts) > 1 and diff[order[1]] < gate):
             return None
-    return float(opts[order[0]]), sigma
+    return float(opts[order[0]])
+
+
+def axis_ratio_heading(meas: CyclistMeasurement, reference: float,
+                       reference_sigma: float) -> tuple[float, float] | None:
+    """The heading of the wheels' axis ratios alone, and its std: each wheel's four candidates
+    (|heading - bearing| = delta modulo pi) resolved by the reference (the track's heading), the
+    clear picks fused. Far sharper than the rear->front vector for a rider seen nearly edge-on,
+    where the ratio changes fastest with heading. None when no wheel's pick is clear."""
+    angles, sigmas = [], []
+    for bearing, delta, delta_sigma in zip(meas.wheel_bearing, meas.wheel_delta,
+                                           meas.wheel_delta_sigma):
+        if not (math.isfinite(delta) and math.isfinite(delta_sigma)):
+            continue
+        picked = _pick_option(heading_candidates(bearing, delta), delta_sigma, reference,
+                              reference_sigma)
+        if picked is not None:
+            angles.append(picked)
+            sigmas.append(float(delta_sigma))
+    return circular_mean(angles, sigmas) if angles else None
 
 
 def centre_measurement(meas: CyclistMeasurement, heading: float, heading_sigma: float,
@@ -332,6 +364,12 @@ class ConstantVelocityKalman:
                 self.last_heading = resolved[0]
             return
         resolved = resolve_heading(meas, motion_heading, self._motion_heading_sigma())
+        if self.params.axis_ratio_heading_update:
+            # The axis ratios alone, resolved by the motion, when sharper than the pair heading
+            # (a rider seen nearly edge-on, whose rear->front vector is mostly range noise).
+            ratio = axis_ratio_heading(meas, motion_heading, self._motion_heading_sigma())
+            if ratio is not None and (resolved is None or ratio[1] < resolved[1]):
+                resolved = ratio
         if resolved is None:
             self.last_heading = motion_heading
             return
@@ -392,9 +430,28 @@ class ConstantVelocityKalman:
                              np.array([math.hypot(x[2], x[3])]), np.zeros(1))
 
     def samples(self, n: int, rng: np.random.Generator) -> MotionSamples:
-        s = gaussian_samples(self.x, self.P, n, rng)
-        return MotionSamples(s[:, :2], np.arctan2(s[:, 3], s[:, 2]), np.hypot(s[:, 2], s[:, 3]),
-                             np.zeros(n))
+        return self.model_samples(n, rng, by_model=False)[0]
+
+    def model_samples(self, n: int, rng: np.random.Generator,
+                      by_model: bool = True) -> tuple[MotionSamples, np.ndarray]:
+        """n motion hypotheses and the model each came from (the last = the manoeuvring one):
+        by_model draws each model's Gaussian in proportion to its weight (the IMM mixture
+        itself), otherwise all from the mixture's moment-matched Gaussian (model -1)."""
+        if by_model and len(self.models) > 1:
+            which = rng.choice(len(self.models), size=n, p=self.mu / self.mu.sum())
+            s = np.empty((n, 4))
+            for k, kf in enumerate(self.models):
+                rows = which == k
+                s[rows] = gaussian_samples(kf.x, kf.P, int(rows.sum()), rng)
+        else:
+            which = np.full(n, -1)
+            s = gaussian_samples(self.x, self.P, n, rng)
+        return (MotionSamples(s[:, :2], np.arctan2(s[:, 3], s[:, 2]),
+                              np.hypot(s[:, 2], s[:, 3]), np.zeros(n)), which)
+
+    def manoeuvre_weight(self) -> float:
+        """The IMM's weight of the manoeuvring model (0 for a single model)."""
+        return float(self.mu[-1]) if len(self.models) > 1 else 0.0
 
 
 def _psd_sqrt(p: np.ndarray) -> np.ndarray:
@@ -655,20 +712,29 @@ class CoordinatedTurnParticle:
     def update(self, meas: CyclistMeasurement) -> None:
         loglik = self._position_loglik(meas)
         h = self.p[:, 2]
+        # With axis_ratio_heading_update a pair weighs its vector and each wheel's axis ratio
+        # as the independent cues they are (the fused heading would count the ratios twice).
+        separate = (self.params.axis_ratio_heading_update and math.isfinite(meas.vector_heading)
+                    and len(meas.wheel_ratio))
+        pair_heading, pair_sigma = ((meas.vector_heading, meas.vector_sigma) if separate
+                                    else (meas.heading, meas.heading_sigma))
+        weave = self.params.heading_weave_sigma
+        ratio_weave = weave if self.params.axis_ratio_heading_update else 0.0
         if not self.params.heading_update:
             pass
-        elif math.isfinite(meas.heading):
-            diff = wrap_angle(h - meas.heading)
+        elif math.isfinite(pair_heading):
+            diff = wrap_angle(h - pair_heading)
             if meas.heading_mod_pi:
                 diff = wrap_angle(2.0 * diff) / 2.0
-            sigma = math.hypot(max(meas.heading_sigma, 0.05), self.params.heading_weave_sigma)
+            sigma = math.hypot(max(pair_sigma, 0.05), weave)
             # Mixed with a uniform floor: a wrong pair vector must not kill the right particles.
             loglik += np.log(0.9 * np.exp(-0.5 * (diff / sigma) ** 2) + 0.1 * sigma)
-        else:
+        if self.params.heading_update and (separate or not math.isfinite(pair_heading)):
             for b, q, qs, ce in zip(meas.wheel_bearing, meas.wheel_ratio, meas.wheel_ratio_sigma,
                                     meas.wheel_cos_elevation):
                 pred = ce * np.abs(np.sin(h - b))
-                sigma = max(qs, 0.02)
+                # The weave turns the frame about the motion: in ratio units, per particle.
+                sigma = np.hypot(max(qs, 0.02), ratio_weave * ce * np.abs(np.cos(h - b)))
                 loglik += np.log(0.9 * np.exp(-0.5 * ((pred - q) / sigma) ** 2) + 0.1 * sigma)
         logw = np.log(np.maximum(self.w, 1e-300)) + loglik
         logw -= logw.max()
@@ -732,6 +798,13 @@ class TrackerParams:
     gate_chi2: float = 13.8           # association gate on the squared Mahalanobis distance. 1-100.
     max_dt: float = 2.0               # a longer gap between frames restarts the tracks, s. 0.1-60.
     default_ego_speed: float = 0.0    # ego speed without odometry, m/s. 0-70.
+    # Fit a track's turn rate to the axis-ratio headings (resolved by the track's heading)
+    # rather than to the filtered heading, which lags a turn's start.
+    turn_from_axis_ratio: bool = False
+
+
+# Headings a track keeps: a turn-rate window (<= 8) and the baseline before it (<= 24).
+HEADING_HISTORY = 32
 
 
 @dataclass
@@ -745,7 +818,7 @@ class Track:
     speed_history: deque = field(default_factory=lambda: deque(maxlen=8))
     # (time, heading in a frame fixed to the road: base_link heading + the ego's yaw since the
     # track began) after each update: the turn a constant-velocity filter does not carry.
-    heading_history: deque = field(default_factory=lambda: deque(maxlen=8))
+    heading_history: deque = field(default_factory=lambda: deque(maxlen=HEADING_HISTORY))
     ego_yaw: float = 0.0  # the ego's accumulated yaw since the track began, rad
     updates: int = 1
 
@@ -753,25 +826,50 @@ class Track:
     def confirmed(self) -> bool:
         return self.life.status == CONFIRMED
 
-    def record_speed(self, time: float) -> None:
+    def record_speed(self, time: float, meas: CyclistMeasurement | None = None) -> None:
+        """After an update: the filtered speed, and the heading a turn rate is fitted to (the
+        axis-ratio heading of meas when the track's heading resolves it, else the filter's)."""
         self.updates += 1
         if self.updates <= 6:
             return  # a new track's speed is still converging from its prior, not accelerating
         mean, _ = self.filter.mean_cov()
         self.speed_history.append((time, math.hypot(mean[2], mean[3])))
         heading = self.filter.responsive_heading()
+        if meas is not None:
+            measured = axis_ratio_heading(meas, heading, self.filter.heading_sigma())
+            if measured is not None:
+                heading = measured[0]
         self.heading_history.append((time, heading + self.ego_yaw))
 
     def acceleration(self, window: int = 8, min_span_s: float = 0.3) -> tuple[float, float]:
         """Least-squares slope of the last `window` speeds and its std (0, inf when too few)."""
         return _slope(self.speed_history, window, min_span_s)
 
-    def turn_rate(self, window: int = 8, min_span_s: float = 0.3) -> tuple[float, float]:
-        """Least-squares slope of the last `window` (unwrapped) headings, rad/s, and its std."""
+    def turn_rate(self, window: int = 8, min_span_s: float = 0.3,
+                  baseline: int = 0) -> tuple[float, float]:
+        """Least-squares slope of the last `window` (unwrapped) headings, rad/s, and its std.
+
+        With baseline >= 4 the std is at least what the scatter of up to `baseline` earlier
+        headings about their own line (the rider's weave and the measurement noise) gives such a
+        slope: a weaving rider's heading swing is not taken for a turn as readily as the same
+        change of a rider who rode straight.
+        """
         if len(self.heading_history) < 4:
             return 0.0, math.inf
-        t, h = np.array(self.heading_history)[-max(window, 4):].T
-        return _slope(list(zip(t, np.unwrap(h))), window, min_span_s)
+        t, h = np.array(self.heading_history).T
+        h = np.unwrap(h)
+        k = max(window, 4)
+        slope, sigma = _slope(list(zip(t[-k:], h[-k:])), window, min_span_s)
+        earlier = len(t) - k
+        if baseline >= 4 and earlier >= 4 and math.isfinite(sigma):
+            n = min(baseline, earlier)
+            tb, hb = t[-k - n:-k], h[-k - n:-k]
+            tbc = tb - tb.mean()
+            fit = hb.mean() + (tbc @ (hb - hb.mean()) / (tbc @ tbc)) * tbc
+            scatter = math.sqrt(float(np.sum((hb - fit) ** 2)) / (n - 2))
+            tc = t[-k:] - t[-k:].mean()
+            sigma = max(sigma, scatter / math.sqrt(float(tc @ tc)))
+        return slope, sigma
 
 
 def _slope(history, window: int, min_span_s: float) -> tuple[float, float]:
@@ -866,7 +964,8 @@ class CyclistTracker:
             self.tracks[r].filter.update(measurements[c])
             self.tracks[r].life.record(True, time)
             self.tracks[r].n_wheels = measurements[c].n_wheels
-            self.tracks[r].record_speed(time)
+            self.tracks[r].record_speed(
+                time, measurements[c] if self.params.turn_from_axis_ratio else None)
         for r in lost:
             self.tracks[r].life.record(False, time)
         self.tracks = [t for t in self.tracks if not t.life.dead(time)]

@@ -104,8 +104,13 @@ class WheelsOnGround:
 
     def heading_candidates(self, i: int) -> np.ndarray:
         """The four headings compatible with wheel i's axis ratio (rad, wrapped to (-pi, pi])."""
-        b, d = self.bearing[i], self.delta[i]
-        return wrap_angle(np.array([b + d, b - d, b + math.pi + d, b + math.pi - d]))
+        return heading_candidates(self.bearing[i], self.delta[i])
+
+
+def heading_candidates(bearing: float, delta: float) -> np.ndarray:
+    """The four headings at |heading - bearing| = delta modulo pi (rad, wrapped to (-pi, pi])."""
+    return wrap_angle(np.array([bearing + delta, bearing - delta, bearing + math.pi + delta,
+                                bearing + math.pi - delta]))
 
 
 def wrap_angle(a: np.ndarray | float) -> np.ndarray | float:
