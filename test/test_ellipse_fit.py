@@ -365,3 +365,57 @@ def test_thin_box_without_a_wheel_gives_no_ellipse():
     clutter = cv2.GaussianBlur(clutter, (0, 0), 1.0)
     result = fit_wheel_ellipse_detailed(clutter, box)
     assert result.ellipse is None and result.reason
+
+
+def test_box_family_members_have_the_box_as_bounds():
+    from cyclist_state_ros.core import ellipse_fit
+    box = np.array([10.0, 20.0, 50.0, 120.0])
+    family = ellipse_fit._box_family(box, min_minor=2.0, min_axis_ratio=0.08)
+    assert len(family) >= 2 * (ellipse_fit.BOX_FAMILY_ANGLES // 2)
+    hw, hh = ellipse_fit._half_extents(family)
+    scales = sorted(ellipse_fit.BOX_FAMILY_SCALES)
+    for s in scales:
+        members = np.isclose(hw, 20.0 * s) & np.isclose(hh, 50.0 * s)
+        assert members.sum() >= 2
+    assert np.all(np.isclose(hw / 20.0, hh / 50.0))                    # one scale per member
+    assert np.allclose(family[:, :2], [30.0, 70.0])
+    assert np.all(family[:, 2] >= family[:, 3]) and np.all((0 <= family[:, 4])
+                                                            & (family[:, 4] < math.pi))
+
+
+def test_broken_faint_tyre_without_usable_arcs_is_found_from_the_box(monkeypatch):
+    # A tyre drawn as 5-degree dashes with 10-degree gaps: every dash's edges are shorter than
+    # min_arc_length, so the arcs give no candidate; refined from the box, the family finds it.
+    from cyclist_state_ros.core import ellipse_fit
+    from cyclist_state_ros.core.ellipse import ellipse_bounding_box
+    image = np.full((200, 200), 128, np.uint8)
+    for start in range(0, 360, 15):
+        cv2.ellipse(image, (100 * 16, 100 * 16), (40 * 16, 30 * 16), math.degrees(0.3), start,
+                    start + 5, 60, 3, cv2.LINE_AA, 4)
+    image = cv2.GaussianBlur(image, (0, 0), 1.0)
+    rng = np.random.default_rng(0)
+    image = np.clip(image + rng.normal(0, 2, image.shape), 0, 255).astype(np.uint8)
+    truth = Ellipse(100, 100, 41.5, 31.5, 0.3)
+    x0, y0, x1, y1 = ellipse_bounding_box(truth)
+    box = (x0 - 2, y0 - 2, x1 + 2, y1 + 2)
+    fitted = fit_wheel_ellipse(image, box)
+    assert fitted is not None and ellipse_overlap(fitted.ellipse, truth) > 0.9
+    assert fitted.support >= EllipseFitParams().min_support
+    monkeypatch.setattr(ellipse_fit, 'BOX_FAMILY_BELOW', 0.0)          # no family
+    assert fit_wheel_ellipse(image, box) is None
+
+
+def test_normal_coverage_tells_an_ellipse_from_straight_poles():
+    from cyclist_state_ros.core import ellipse_fit
+    params = EllipseFitParams()
+    ring = np.full((140, 60), 128, np.uint8)
+    cv2.ellipse(ring, (30 * 16, 70 * 16), (50 * 16, 12 * 16), 90.0, 0, 360, 40, 2,
+                cv2.LINE_AA, 4)
+    poles = np.full((140, 60), 128, np.uint8)
+    for x in (18, 42):                                # along the same ellipse's long sides
+        cv2.line(poles, (x, 0), (x, 139), 40, 2, cv2.LINE_AA)
+    row = np.array([[30.0, 70.0, 50.0, 12.0, math.pi / 2]])
+    ring_cover = ellipse_fit._normal_coverage(row, ellipse_fit._edges(ring, params))[0]
+    pole_cover = ellipse_fit._normal_coverage(row, ellipse_fit._edges(poles, params))[0]
+    assert ring_cover == 1.0
+    assert pole_cover <= 0.5 < ellipse_fit.BOX_FAMILY_MIN_COVERAGE

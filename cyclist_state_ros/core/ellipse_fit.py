@@ -27,7 +27,13 @@ Steps, all vectorised over arcs and candidates:
    Survivors are refined by refitting to all agreeing (sub-pixel) edge pixels near them.
 7. Clustering: near-duplicate ellipses (center, axes, angle) keep only the best supported.
 
-8. Box mode picks one ellipse: ranked by support x IoU of the ellipse's bounds with the box,
+8. Box mode first adds candidates from the box itself where the arcs give none backed well
+   (best support x box IoU < 0.5: a faint or broken tyre): ellipses whose bounds are the box
+   (or 90 % of it) at 12 angles, the 3 best backed within 4 px refined onto the edges (4, then
+   2.5 px), kept only when edges back them in most directions round the ellipse (straight
+   poles or a bar never do); from then on they compete like the arc-based ones and meet the
+   same support rules, so an empty or cluttered box still gives none.
+   Box mode picks one ellipse: ranked by support x IoU of the ellipse's bounds with the box,
    over (1 + RESIDUAL_WEIGHT x RMS residual) so that the tighter of two alike-backed fits wins;
    then the tyre, not the rim: the largest well-supported ellipse concentric with the
    best (same centre, shape and angle, 4-40 % larger), and if the pick is still bright inside and
@@ -110,6 +116,24 @@ GROW_MIN_STEP = 1.5
 EDGE_ON_MAX_RATIO = 0.35
 EDGE_ON_MAX_LEAN = 0.5
 EDGE_ON_MIN_SPAN = 0.7
+# Box family (_with_box_family): when no arc-based candidate is backed well in the box (best
+# support x box IoU < BOX_FAMILY_BELOW), ellipses whose bounds are the box (shrunk by each of
+# BOX_FAMILY_SCALES, BOX_FAMILY_ANGLES angles) are tried too: the BOX_FAMILY_KEEP best backed
+# within BOX_FAMILY_TOLS[0] px are refined onto the edges with each tolerance in turn and kept
+# when backed in >= BOX_FAMILY_MIN_COVERAGE of the normal-direction sectors (each
+# >= SECTOR_MIN_BACKED backed). Renderer crops, seeds 200 + 400 (tuning), F 0.844 without:
+# 0.864 with no coverage rule (but straight poles then back a thin box's ellipse), coverage
+# 0.625 / 0.75 / 0.875 (sector 0.25): 0.856 / 0.859 / 0.847, clutter boxes falsely fitted
+# 5 / 4 / 4 of 200 (4 without the family); below 0.3 / 0.4 / 0.5 / 0.7: F 0.859 / 0.859 /
+# 0.864 / 0.864 (coverage rule off), less time the lower; scales (0.88, 0.94, 1) 0.854,
+# 8 angles 0.840, one tolerance (4) 0.851, keep 1 or 2: 0.856.
+BOX_FAMILY_BELOW = 0.5
+BOX_FAMILY_SCALES = (0.9, 1.0)
+BOX_FAMILY_ANGLES = 12
+BOX_FAMILY_KEEP = 3
+BOX_FAMILY_TOLS = (4.0, 2.5)
+BOX_FAMILY_MIN_COVERAGE = 0.75
+SECTOR_MIN_BACKED = 0.25
 RIM_TO_TYRE_SCALES = (1.06, 1.45)
 RIM_TO_TYRE_RATIO = 0.87
 RIM_INFERRED_SUPPORT = 0.5
@@ -249,6 +273,7 @@ class _Edges:
     orient_bin: np.ndarray     # int8 gradient direction bin (over 2 pi) at every pixel
     support_maps: np.ndarray   # (N_BINS, H, W) bool: an edge of bin k-1..k+1 within 1 px
     smooth: np.ndarray         # the blurred gray image the derivatives come from
+    pixels: tuple[np.ndarray, np.ndarray] | None = None   # _edge_pixels, computed once
 
 
 def _edges(gray: np.ndarray, params: EllipseFitParams) -> _Edges:
@@ -266,17 +291,22 @@ def _edges(gray: np.ndarray, params: EllipseFitParams) -> _Edges:
     edges = (edges > 0).astype(np.uint8)
     phase = cv2.phase(fx, fy)                  # [0, 2 pi), ~0.3 degree accuracy
     orient_bin = (phase * np.float32(_N_BINS / (2 * np.pi))).astype(np.int8) % _N_BINS
-    h, w = gray.shape
-    # Per bin k: edges of bins k-1..k+1 (one-hot over bins, rolled), dilated by 1 px. All 16
-    # maps are dilated in one call, stacked with a zero row between them so none leaks.
+    return _Edges(edges, dx, dy, magnitude, orient_bin, _support_maps(edges, orient_bin, 1), gray)
+
+
+def _support_maps(edges: np.ndarray, orient_bin: np.ndarray, radius: int) -> np.ndarray:
+    """(N_BINS, H, W) bool: per direction bin k, an edge pixel of bin k-1..k+1 within `radius`
+    px (square neighbourhood). All maps are dilated in one call, stacked with `radius` zero rows
+    between them so none leaks into the next."""
+    h, w = edges.shape
     one_hot = ((orient_bin[None] == np.arange(_N_BINS, dtype=np.int8)[:, None, None])
                & (edges[None] > 0))
     near = one_hot | np.roll(one_hot, 1, axis=0) | np.roll(one_hot, -1, axis=0)
-    stacked = np.zeros((_N_BINS, h + 1, w), np.uint8)
+    stacked = np.zeros((_N_BINS, h + radius, w), np.uint8)
     stacked[:, :h] = near
-    dilated = cv2.dilate(stacked.reshape(_N_BINS * (h + 1), w), np.ones((3, 3), np.uint8))
-    maps = dilated.reshape(_N_BINS, h + 1, w)[:, :h] > 0
-    return _Edges(edges, dx, dy, magnitude, orient_bin, maps, gray)
+    kernel = np.ones((2 * radius + 1, 2 * radius + 1), np.uint8)
+    dilated = cv2.dilate(stacked.reshape(_N_BINS * (h + radius), w), kernel)
+    return dilated.reshape(_N_BINS, h + radius, w)[:, :h] > 0
 
 
 @dataclass
@@ -658,8 +688,10 @@ def _visible_fraction(geo: np.ndarray, shape: tuple[int, int], n_samples: int = 
     return (weight * inside).sum(axis=1) / weight.sum(axis=1)
 
 
-def _support(geo: np.ndarray, e: _Edges, n_samples: int = 96) -> tuple[np.ndarray, np.ndarray]:
-    """(support over the visible perimeter, visible fraction of the perimeter) per ellipse."""
+def _support(geo: np.ndarray, e: _Edges, n_samples: int = 96, maps: np.ndarray | None = None
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """(support over the visible perimeter, visible fraction of the perimeter) per ellipse;
+    maps: other support maps than e's (edges within 1 px), e.g. a wider tolerance."""
     h, w = e.edges.shape
     px, py, nx, ny, weight = _perimeter_samples(geo, n_samples)
     xi = np.rint(px).astype(np.int64)
@@ -672,8 +704,9 @@ def _support(geo: np.ndarray, e: _Edges, n_samples: int = 96) -> tuple[np.ndarra
     hit_out = np.zeros_like(visible)
     hit_in = np.zeros_like(visible)
     yv, xv, bv = yi[visible], xi[visible], normal_bin[visible]
-    hit_out[visible] = e.support_maps[bv, yv, xv]
-    hit_in[visible] = e.support_maps[(bv + _N_BINS // 2) % _N_BINS, yv, xv]
+    maps = e.support_maps if maps is None else maps
+    hit_out[visible] = maps[bv, yv, xv]
+    hit_in[visible] = maps[(bv + _N_BINS // 2) % _N_BINS, yv, xv]
     total = weight.sum(axis=1)
     seen = (weight * visible).sum(axis=1)
     backed = np.maximum((weight * hit_out).sum(axis=1), (weight * hit_in).sum(axis=1))
@@ -682,12 +715,43 @@ def _support(geo: np.ndarray, e: _Edges, n_samples: int = 96) -> tuple[np.ndarra
     return support, seen / total
 
 
+def _normal_coverage(geo: np.ndarray, e: _Edges, sectors: int = 8, per_sector: int = 8
+                     ) -> np.ndarray:
+    """Fraction of `sectors` equal ranges of the edge-normal direction (in the ellipse's frame)
+    in which >= SECTOR_MIN_BACKED of the ellipse's points are backed by an edge (the polarity
+    backing more overall). An ellipse's normal turns all the way round; straight poles, a bar
+    or a kerb back only one or two directions, however well they line up with its sides.
+    Points are spaced evenly in the normal's angle phi (t = atan2(b sin phi, a cos phi)), so the
+    tips of a thin ellipse, where the normal turns fastest, get their share."""
+    h, w = e.edges.shape
+    phi = (np.arange(sectors * per_sector) + 0.5) * (2 * np.pi / (sectors * per_sector))
+    cx, cy, a, b, ang = (geo[:, k:k + 1] for k in range(5))
+    t = np.arctan2(b * np.sin(phi)[None], a * np.cos(phi)[None])
+    ca, sa = np.cos(ang), np.sin(ang)
+    px = cx + a * np.cos(t) * ca - b * np.sin(t) * sa
+    py = cy + a * np.cos(t) * sa + b * np.sin(t) * ca
+    xi, yi = np.rint(px).astype(np.int64), np.rint(py).astype(np.int64)
+    visible = (xi >= 0) & (xi < w) & (yi >= 0) & (yi < h)
+    normal_angle = (phi[None] + ang) % (2 * np.pi)
+    normal_bin = (np.floor(normal_angle * (_N_BINS / (2 * np.pi))).astype(np.int64) % _N_BINS)
+    hit_out = np.zeros_like(visible)
+    hit_in = np.zeros_like(visible)
+    yv, xv, bv = yi[visible], xi[visible], normal_bin[visible]
+    hit_out[visible] = e.support_maps[bv, yv, xv]
+    hit_in[visible] = e.support_maps[(bv + _N_BINS // 2) % _N_BINS, yv, xv]
+    hit = np.where((hit_out.sum(axis=1) >= hit_in.sum(axis=1))[:, None], hit_out, hit_in)
+    backed = hit.reshape(len(geo), sectors, per_sector).mean(axis=2)
+    return (backed >= SECTOR_MIN_BACKED).mean(axis=1)
+
+
 def _edge_pixels(e: _Edges) -> tuple[np.ndarray, np.ndarray]:
     """(P, 2) sub-pixel edge positions and (P, 2) their image gradients.
 
     Each Canny pixel moves along its gradient to the vertex of the parabola through the gradient
     magnitude at the pixel and its two neighbours across the edge (the usual sub-pixel Canny
-    refinement); it matters for small and thin (edge-on) ellipses."""
+    refinement); it matters for small and thin (edge-on) ellipses. Computed once per edge map."""
+    if e.pixels is not None:
+        return e.pixels
     ys, xs = np.nonzero(e.edges)
     gx, gy = e.dx[ys, xs].astype(float), e.dy[ys, xs].astype(float)
     grads = np.stack([gx, gy], axis=1)
@@ -705,7 +769,8 @@ def _edge_pixels(e: _Edges) -> tuple[np.ndarray, np.ndarray]:
         offset = np.where(curvature < 0, 0.5 * (mb - ma) / curvature, 0.0)
     offset = np.clip(np.nan_to_num(offset), -0.5, 0.5)
     pts = np.stack([xs + offset * sx, ys + offset * sy], axis=1)
-    return pts, grads
+    e.pixels = (pts, grads)
+    return e.pixels
 
 
 def _inlier_mask(geo: np.ndarray, pts: np.ndarray, grads: np.ndarray, tol: float
@@ -727,6 +792,11 @@ def _inlier_mask(geo: np.ndarray, pts: np.ndarray, grads: np.ndarray, tol: float
     return (dist <= tol) & (cos >= 0.85), dist
 
 
+def _half_extents(geo: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Half width and half height of each ellipse's (cx, cy, a, b, angle) axis-aligned bounds."""
+    c, s = np.cos(geo[:, 4]), np.sin(geo[:, 4])
+    return np.hypot(geo[:, 2] * c, geo[:, 3] * s), np.hypot(geo[:, 2] * s, geo[:, 3] * c)
+
 def _refine_batch(geo: np.ndarray, support: np.ndarray, e: _Edges, tol: float
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Refits each ellipse to all agreeing edge pixels near it; keeps a refit that is at least as
@@ -736,6 +806,14 @@ def _refine_batch(geo: np.ndarray, support: np.ndarray, e: _Edges, tol: float
     if not len(geo):
         return geo, support, np.zeros(0), np.zeros(0)
     pts, grads = _edge_pixels(e)
+    # Only edge pixels near the ellipses' bounds can be inliers (the crop's margin is wide).
+    hw, hh = _half_extents(geo)
+    reach = 3.0 * tol
+    near = ((pts[:, 0] >= (geo[:, 0] - hw).min() - reach)
+            & (pts[:, 0] <= (geo[:, 0] + hw).max() + reach)
+            & (pts[:, 1] >= (geo[:, 1] - hh).min() - reach)
+            & (pts[:, 1] <= (geo[:, 1] + hh).max() + reach))
+    pts, grads = pts[near], grads[near]
     h, w = e.edges.shape
     origin, scale = (w / 2.0, h / 2.0), max(w, h) / 2.0
     design = _design((pts[:, 0] - origin[0]) / scale, (pts[:, 1] - origin[1]) / scale)
@@ -903,6 +981,67 @@ def _outer_tyre_search(row: np.ndarray, e: _Edges, n_rays: int = 72
         return None
     rms = float(np.sqrt(np.mean(_point_distances(geo, all_pts[hits]) ** 2)))
     return geo, float(hits.mean()), rms
+
+
+def _with_box_family(scored: _Scored, e: _Edges, box: np.ndarray, min_minor: float,
+                     params: EllipseFitParams) -> _Scored:
+    """The arc-based candidates plus those of the box family (see _box_family) that the edges
+    back: the BOX_FAMILY_KEEP members best backed within BOX_FAMILY_TOLS[0] px, refined onto
+    the agreeing edge pixels with each tolerance of BOX_FAMILY_TOLS in turn (from the box to a
+    faint or broken tyre that gave no usable arcs), kept when the backing goes round them
+    (_normal_coverage >= BOX_FAMILY_MIN_COVERAGE: no arcs vouch for their curvature, and two
+    straight poles in a thin box back an inscribed ellipse's sides, never its ends). From then
+    on they are scored, refined, accepted or refused exactly like the arc-based ones."""
+    family = _box_family(box, min_minor, params.min_axis_ratio)
+    if not len(family):
+        return scored
+    wide = _support_maps(e.edges, e.orient_bin, int(round(BOX_FAMILY_TOLS[0])))
+    loose, _ = _support(family, e, n_samples=64, maps=wide)
+    family = family[np.argsort(-loose, kind='stable')[:BOX_FAMILY_KEEP]]
+    support, visible = _support(family, e, n_samples=64)
+    for tol in BOX_FAMILY_TOLS:
+        family, support, _, visible = _refine_batch(family, support, e, tol=tol)
+    keep = _normal_coverage(family, e) >= BOX_FAMILY_MIN_COVERAGE
+    return _Scored(np.vstack([scored.geo, family[keep]]), np.r_[scored.support, support[keep]],
+                   np.r_[scored.visible, visible[keep]], scored.n_arcs,
+                   scored.n_candidates + len(family))
+
+
+def _best_box_prior(scored: _Scored, box: np.ndarray) -> float:
+    """The best support x box IoU among candidates that could be picked (0 when none)."""
+    if not len(scored.geo):
+        return 0.0
+    iou = _bbox_iou(scored.geo, box)
+    usable = ((scored.visible >= 0.5) & (iou >= 0.3)
+              & (_box_overshoot(scored.geo, box) <= MAX_BOX_OVERSHOOT))
+    return float(np.max(np.where(usable, scored.support * iou, 0.0)))
+
+
+def _box_family(box: np.ndarray, min_minor: float, min_axis_ratio: float) -> np.ndarray:
+    """Ellipses whose bounds are the box (or the box shrunk about its centre by the factors in
+    BOX_FAMILY_SCALES, for loose boxes): for bounds half-width W and half-height H, an ellipse
+    at angle th has a^2 + b^2 = W^2 + H^2 and a^2 - b^2 = (W^2 - H^2) / cos 2 th; one per angle
+    of BOX_FAMILY_ANGLES (over [0, pi)). Candidates only: each is scored and refined on the edges
+    like the arc-based ones."""
+    cx, cy = 0.5 * (box[0] + box[2]), 0.5 * (box[1] + box[3])
+    rows = []
+    for s in BOX_FAMILY_SCALES:
+        w, h = 0.5 * s * (box[2] - box[0]), 0.5 * s * (box[3] - box[1])
+        th = np.linspace(0.0, np.pi, BOX_FAMILY_ANGLES, endpoint=False)
+        c2 = np.cos(2 * th)
+        with np.errstate(divide='ignore', invalid='ignore'):
+            diff = (w * w - h * h) / c2
+        total = w * w + h * h
+        ok = np.isfinite(diff) & (np.abs(diff) < total) & (np.abs(c2) > 1e-3)
+        a2, b2 = 0.5 * (total + diff[ok]), 0.5 * (total - diff[ok])
+        # a2 < b2 means the axis at th is the minor one: the major axis is turned by pi/2.
+        angle = np.where(a2 >= b2, th[ok], th[ok] + np.pi / 2) % np.pi
+        major, minor = np.sqrt(np.maximum(a2, b2)), np.sqrt(np.minimum(a2, b2))
+        rows.append(np.stack([np.full(len(angle), cx), np.full(len(angle), cy), major, minor,
+                              angle], axis=1))
+    geo = np.vstack(rows)
+    keep = (geo[:, 3] >= min_minor) & (geo[:, 3] >= min_axis_ratio * geo[:, 2])
+    return geo[keep]
 
 
 def _stretch_to_box(row: np.ndarray, box: np.ndarray) -> tuple[np.ndarray, float] | None:
@@ -1159,12 +1298,14 @@ def fit_wheel_ellipse_detailed(image: np.ndarray, box, params: EllipseFitParams 
     e = _edges(crop, params)
     min_minor = max(2.0, 0.5 * params.min_axis_ratio * params.work_size)
     scored = _candidates(e, params, box_mode=True, min_semi_minor=min_minor, diagonal_too=True)
-    if not len(scored.geo):
-        return BoxFit(None, f'no ellipse candidates from {scored.n_arcs} arcs', scored.n_arcs,
-                      scored.n_candidates)
     # Box prior: the ellipse's bounding box should overlap the detection box.
     box_work = np.array([(x_min - cx0) * sx, (y_min - cy0) * sy,
                          (x_max - cx0) * sx, (y_max - cy0) * sy])
+    if _best_box_prior(scored, box_work) < BOX_FAMILY_BELOW:
+        scored = _with_box_family(scored, e, box_work, min_minor, params)
+    if not len(scored.geo):
+        return BoxFit(None, f'no ellipse candidates from {scored.n_arcs} arcs', scored.n_arcs,
+                      scored.n_candidates)
     iou = _bbox_iou(scored.geo, box_work)
     usable = ((scored.visible >= 0.5) & (iou >= 0.3) & (scored.support >= 0.8 * params.min_support)
               & (_box_overshoot(scored.geo, box_work) <= MAX_BOX_OVERSHOOT))
@@ -1255,17 +1396,13 @@ def fit_wheel_ellipses(image: np.ndarray, boxes: Sequence, params: EllipseFitPar
 def _box_overshoot(geo: np.ndarray, box: np.ndarray) -> np.ndarray:
     """How much larger than the box each ellipse's bounds are: the larger of bounds width / box
     width and bounds height / box height."""
-    c, s = np.cos(geo[:, 4]), np.sin(geo[:, 4])
-    hw = np.hypot(geo[:, 2] * c, geo[:, 3] * s)
-    hh = np.hypot(geo[:, 2] * s, geo[:, 3] * c)
+    hw, hh = _half_extents(geo)
     return np.maximum(2 * hw / max(box[2] - box[0], 1e-9), 2 * hh / max(box[3] - box[1], 1e-9))
 
 
 def _bbox_iou(geo: np.ndarray, box: np.ndarray) -> np.ndarray:
-    cx, cy, a, b, ang = (geo[:, k] for k in range(5))
-    c, s = np.cos(ang), np.sin(ang)
-    hw = np.sqrt((a * c) ** 2 + (b * s) ** 2)
-    hh = np.sqrt((a * s) ** 2 + (b * c) ** 2)
+    cx, cy = geo[:, 0], geo[:, 1]
+    hw, hh = _half_extents(geo)
     ix = np.clip(np.minimum(cx + hw, box[2]) - np.maximum(cx - hw, box[0]), 0, None)
     iy = np.clip(np.minimum(cy + hh, box[3]) - np.maximum(cy - hh, box[1]), 0, None)
     inter = ix * iy
