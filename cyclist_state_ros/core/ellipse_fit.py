@@ -28,7 +28,7 @@ Steps, all vectorised over arcs and candidates:
 7. Clustering: near-duplicate ellipses (center, axes, angle) keep only the best supported.
 
 8. Box mode first adds candidates from the box itself where the arcs give none backed well
-   (best support x box IoU < 0.5: a faint or broken tyre): ellipses whose bounds are the box
+   (best support x box IoU < 0.45: a faint or broken tyre): ellipses whose bounds are the box
    (or 90 % of it) at 12 angles, the 3 best backed within 4 px refined onto the edges (4, then
    2.5 px), kept only when edges back them in most directions round the ellipse (straight
    poles or a bar never do); from then on they compete like the arc-based ones and meet the
@@ -124,10 +124,11 @@ EDGE_ON_MIN_SPAN = 0.7
 # >= SECTOR_MIN_BACKED backed). Renderer crops, seeds 200 + 400 (tuning), F 0.844 without:
 # 0.864 with no coverage rule (but straight poles then back a thin box's ellipse), coverage
 # 0.625 / 0.75 / 0.875 (sector 0.25): 0.856 / 0.859 / 0.847, clutter boxes falsely fitted
-# 5 / 4 / 4 of 200 (4 without the family); below 0.3 / 0.4 / 0.5 / 0.7: F 0.859 / 0.859 /
-# 0.864 / 0.864 (coverage rule off), less time the lower; scales (0.88, 0.94, 1) 0.854,
-# 8 angles 0.840, one tolerance (4) 0.851, keep 1 or 2: 0.856.
-BOX_FAMILY_BELOW = 0.5
+# 5 / 4 / 4 of 200 (4 without the family); below 0.35 / 0.4 / 0.45 / 0.5 / 0.55: F 0.856 /
+# 0.854 / 0.859 / 0.859 / 0.859, less time the lower; scales (0.88, 0.94, 1) 0.854 (before
+# the coverage rule; (0.9, 1) 0.864 then), 8 angles 0.840, one tolerance (4) 0.851, keep 1
+# or 2: 0.856.
+BOX_FAMILY_BELOW = 0.45
 BOX_FAMILY_SCALES = (0.9, 1.0)
 BOX_FAMILY_ANGLES = 12
 BOX_FAMILY_KEEP = 3
@@ -291,22 +292,25 @@ def _edges(gray: np.ndarray, params: EllipseFitParams) -> _Edges:
     edges = (edges > 0).astype(np.uint8)
     phase = cv2.phase(fx, fy)                  # [0, 2 pi), ~0.3 degree accuracy
     orient_bin = (phase * np.float32(_N_BINS / (2 * np.pi))).astype(np.int8) % _N_BINS
-    return _Edges(edges, dx, dy, magnitude, orient_bin, _support_maps(edges, orient_bin, 1), gray)
+    return _Edges(edges, dx, dy, magnitude, orient_bin, _support_maps(edges, orient_bin), gray)
 
 
-def _support_maps(edges: np.ndarray, orient_bin: np.ndarray, radius: int) -> np.ndarray:
-    """(N_BINS, H, W) bool: per direction bin k, an edge pixel of bin k-1..k+1 within `radius`
-    px (square neighbourhood). All maps are dilated in one call, stacked with `radius` zero rows
-    between them so none leaks into the next."""
-    h, w = edges.shape
+def _support_maps(edges: np.ndarray, orient_bin: np.ndarray) -> np.ndarray:
+    """(N_BINS, H, W) bool: per direction bin k, an edge pixel of bin k-1..k+1 within 1 px."""
     one_hot = ((orient_bin[None] == np.arange(_N_BINS, dtype=np.int8)[:, None, None])
                & (edges[None] > 0))
-    near = one_hot | np.roll(one_hot, 1, axis=0) | np.roll(one_hot, -1, axis=0)
-    stacked = np.zeros((_N_BINS, h + radius, w), np.uint8)
-    stacked[:, :h] = near
+    return _dilate_maps(one_hot | np.roll(one_hot, 1, axis=0) | np.roll(one_hot, -1, axis=0), 1)
+
+
+def _dilate_maps(maps: np.ndarray, radius: int) -> np.ndarray:
+    """(n, H, W) bool maps each dilated by `radius` px (square neighbourhood), all in one call:
+    stacked with `radius` zero rows between them so none leaks into the next."""
+    n, h, w = maps.shape
+    stacked = np.zeros((n, h + radius, w), np.uint8)
+    stacked[:, :h] = maps
     kernel = np.ones((2 * radius + 1, 2 * radius + 1), np.uint8)
-    dilated = cv2.dilate(stacked.reshape(_N_BINS * (h + radius), w), kernel)
-    return dilated.reshape(_N_BINS, h + radius, w)[:, :h] > 0
+    dilated = cv2.dilate(stacked.reshape(n * (h + radius), w), kernel)
+    return dilated.reshape(n, h + radius, w)[:, :h] > 0
 
 
 @dataclass
@@ -995,7 +999,8 @@ def _with_box_family(scored: _Scored, e: _Edges, box: np.ndarray, min_minor: flo
     family = _box_family(box, min_minor, params.min_axis_ratio)
     if not len(family):
         return scored
-    wide = _support_maps(e.edges, e.orient_bin, int(round(BOX_FAMILY_TOLS[0])))
+    # e's maps (edges within 1 px) dilated on to the first tolerance.
+    wide = _dilate_maps(e.support_maps, int(round(BOX_FAMILY_TOLS[0])) - 1)
     loose, _ = _support(family, e, n_samples=64, maps=wide)
     family = family[np.argsort(-loose, kind='stable')[:BOX_FAMILY_KEEP]]
     support, visible = _support(family, e, n_samples=64)
