@@ -54,7 +54,7 @@
       n_particles: 1000              # particle filter size [50, 20000]
       ct_switch_updates: 4           # CV updates before the coordinated-turn UKF starts [2, 50]
       heading_update: true           # use the geometric heading as a measurement
-      axis_ratio_heading_update: true  # Kalman: the axis-ratio heading, resolved by motion, is the heading measurement when sharper than the rear->front one
+      axis_ratio_heading_update: true  # Kalman: the axis-ratio heading, resolved by motion, is the heading measurement when sharper than the rear->front one; particles: a pair's vector and axis ratios weigh separately
       min_speed_for_heading: 1.0     # below it the heading is geometric (m/s) [0, 5]
       half_wheelbase: 0.525          # lone wheel -> cyclist centre offset (m) [0.2, 1]
       seed: 0                        # particle filter random seed [0, 2.14748e+09]
@@ -62,7 +62,6 @@
       gate_chi2: 13.8                # association gate, squared Mahalanobis distance [1, 100]
       max_dt: 2.0                    # a longer gap between frames restarts tracking (s) [0.1, 60]
       default_ego_speed: 0.0         # ego speed without odometry (m/s) [0, 70]
-      turn_from_axis_ratio: false    # fit a track's turn rate to the axis-ratio headings its heading resolves
     collision:
       horizon_s: 3.0                 # prediction horizon (s) [0.5, 10]
       path_dt: 0.1                   # time step of the predicted paths (s) [0.02, 1]
@@ -94,8 +93,6 @@
       max_observed_turn_rate: 1.0    # clip of the observed turn rate (rad/s) [0, 3]
       turn_window: 8                 # recent track headings the turn rate is fitted to [4, 8]
       min_observed_turn_rate: 0.25   # slower observed heading changes are a weave, not a turn (rad/s) [0, 2]
-      turn_baseline_window: 0        # earlier track headings whose scatter (the rider's weave) sets an observed turn rate's least std (0: off) [0, 24]
-      turn_by_model: true            # IMM Kalman: hypotheses from each model by its weight, only the manoeuvring model's carrying the observed turn
       seed: 0                        # random seed of the motion hypotheses [0, 2.14748e+09]
     ego:
       length: 4.7                    # ego vehicle length (m) [1, 20]

@@ -316,27 +316,6 @@ def test_axis_ratio_heading_is_the_candidate_the_track_heading_picks():
     assert axis_ratio_heading(_position_measurement((20.0, -2.5)), 0.0, 0.03) is None
 
 
-def test_turn_rate_std_grows_with_the_riders_own_weave_before_the_window():
-    from cyclist_state_ros.core.tracking import Track
-
-    def rate(before) -> tuple[float, float]:
-        track = Track(id='t', filter=None, life=None)
-        for k, h in enumerate(before):
-            track.heading_history.append((0.1 * k, h))
-        n = len(before)
-        for k in range(5):  # then 0.3 rad/s for 0.4 s
-            track.heading_history.append((0.1 * (n + k), before[-1] + 0.03 * (k + 1)))
-        return track.turn_rate(5, baseline=16), track.turn_rate(5, baseline=0)
-
-    straight = [0.0] * 16
-    weave = [0.1 * math.sin(2 * math.pi * 0.1 * k / 1.2) for k in range(16)]
-    (w_s, s_s), (w_s0, s_s0) = rate(straight)
-    (w_w, s_w), (w_w0, s_w0) = rate(weave)
-    assert w_s == pytest.approx(0.3, abs=1e-6) and w_w == pytest.approx(0.3, abs=1e-6)
-    assert s_s == pytest.approx(s_s0)  # a straight ride adds no std
-    assert s_w > 3.0 * s_w0 and s_w > 0.1  # a weave of +-0.1 rad makes 0.3 rad/s insignificant
-
-
 def test_axis_ratio_heading_beats_the_pair_vector_for_an_edge_on_rider():
     """A rider 35 m ahead, nearly edge-on, unlabelled wheels: the rear->front vector is mostly
     range noise, the axis ratios (resolved by a reference heading) measure the heading well."""

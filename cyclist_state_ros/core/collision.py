@@ -57,12 +57,6 @@ class CollisionParams:
     max_observed_turn_rate: float = 1.0  # clip of the observed turn rate, rad/s. 0-3.
     turn_window: int = 8              # recent track headings the turn rate is fitted to. 4-8.
     min_observed_turn_rate: float = 0.25  # slower heading changes are a weave, not a turn, rad/s.
-    # Earlier track headings whose scatter (the rider's own weave) sets the least std of an
-    # observed turn rate; 0 = the turn window's own scatter only. 0 or 4-24.
-    turn_baseline_window: int = 0
-    # IMM Kalman: hypotheses drawn from each model by its weight, the observed turn carried by
-    # the manoeuvring model's only (else all from the mixture's Gaussian, all carrying it).
-    turn_by_model: bool = True
     seed: int = 0                     # random seed of the hypotheses
 
     def __post_init__(self) -> None:
@@ -149,17 +143,7 @@ def assess(track: Track, ego: EgoVehicle, ego_speed: float, ego_yaw_rate: float,
            params: CollisionParams, rng: np.random.Generator) -> Prediction:
     times = params.times
     poses = ego_poses(ego_speed, ego_yaw_rate, times)
-    # An IMM Kalman's hypotheses come from its models by their weights; only the manoeuvring
-    # model's carry an observed turn (a steady rider's heading swing is its weave).
-    imm = (params.turn_by_model and isinstance(track.filter, ConstantVelocityKalman)
-           and len(track.filter.models) > 1)
-    if imm:
-        samples, model = track.filter.model_samples(params.n_samples, rng)
-        turning = np.concatenate([[track.filter.manoeuvre_weight() >= 0.5],
-                                  model == len(track.filter.models) - 1])
-    else:
-        samples = track.filter.samples(params.n_samples, rng)
-        turning = np.ones(params.n_samples + 1, dtype=bool)
+    samples = track.filter.samples(params.n_samples, rng)
     # Observed braking (or speeding up) carries on over the horizon, with its uncertainty.
     a_mean, a_sigma = track.acceleration(params.accel_window)
     if params.use_observed_acceleration and math.isfinite(a_sigma):
@@ -179,8 +163,7 @@ def assess(track: Track, ego: EgoVehicle, ego_speed: float, ego_yaw_rate: float,
     # fades with turn_decay_s), its uncertainty widening the spread.
     w_mean, w_sigma = 0.0, 0.0
     if params.use_observed_turn_rate and isinstance(track.filter, ConstantVelocityKalman):
-        w_mean, w_sigma = track.turn_rate(params.turn_window,
-                                          baseline=params.turn_baseline_window)
+        w_mean, w_sigma = track.turn_rate(params.turn_window)
         # An unclear or slow one (a rider's weave) is ignored: carrying it, or spreading the
         # hypotheses by its noise, would turn a rider beside the car into it.
         if (not math.isfinite(w_sigma) or abs(w_mean) < params.turn_significance * w_sigma
@@ -188,9 +171,8 @@ def assess(track: Track, ego: EgoVehicle, ego_speed: float, ego_yaw_rate: float,
             w_mean, w_sigma = 0.0, 0.0
         w_mean = float(np.clip(w_mean, -params.max_observed_turn_rate,
                                params.max_observed_turn_rate))
-    turn = np.where(turning, w_mean, 0.0) + rng.normal(0.0, 1.0, n + 1) * np.where(
-        turning, math.hypot(params.maneuver_turn_sigma, w_sigma), params.maneuver_turn_sigma)
-    accel[0], turn[0] = a_mean, (w_mean if turning[0] else 0.0)
+    turn = w_mean + rng.normal(0.0, math.hypot(params.maneuver_turn_sigma, w_sigma), n + 1)
+    accel[0], turn[0] = a_mean, w_mean
     # Row 0: the mean motion (the reported path); rows 1..n: the hypotheses.
     motion = MotionSamples(*(np.concatenate([getattr(mean, k), getattr(samples, k)])
                              for k in ('xy', 'heading', 'speed', 'omega')))

@@ -90,15 +90,14 @@ PARAMETERS: list[ParamSpec] = [
     _p('filter', 'heading_update', None, None, 'use the geometric heading as a measurement'),
     _p('filter', 'axis_ratio_heading_update', None, None,
        'Kalman: the axis-ratio heading, resolved by motion, is the heading measurement when '
-       'sharper than the rear->front one'),
+       "sharper than the rear->front one; particles: a pair's vector and axis ratios weigh "
+       'separately'),
     _p('filter', 'min_speed_for_heading', 0.0, 5.0, 'below it the heading is geometric (m/s)'),
     _p('filter', 'half_wheelbase', 0.2, 1.0, 'lone wheel -> cyclist centre offset (m)'),
     _p('filter', 'seed', 0, 2 ** 31 - 1, 'particle filter random seed'),
     _p('tracker', 'gate_chi2', 1.0, 100.0, 'association gate, squared Mahalanobis distance'),
     _p('tracker', 'max_dt', 0.1, 60.0, 'a longer gap between frames restarts tracking (s)'),
     _p('tracker', 'default_ego_speed', 0.0, 70.0, 'ego speed without odometry (m/s)'),
-    _p('tracker', 'turn_from_axis_ratio', None, None,
-       "fit a track's turn rate to the axis-ratio headings its heading resolves"),
     _p('collision', 'horizon_s', 0.5, 10.0, 'prediction horizon (s)'),
     _p('collision', 'path_dt', 0.02, 1.0, 'time step of the predicted paths (s)'),
     _p('collision', 'margin_m', 0.0, 3.0, 'growth of the ego footprint (m)'),
@@ -137,12 +136,6 @@ PARAMETERS: list[ParamSpec] = [
     _p('collision', 'turn_window', 4, 8, 'recent track headings the turn rate is fitted to'),
     _p('collision', 'min_observed_turn_rate', 0.0, 2.0,
        'slower observed heading changes are a weave, not a turn (rad/s)'),
-    _p('collision', 'turn_baseline_window', 0, 24,
-       "earlier track headings whose scatter (the rider's weave) sets an observed turn rate's "
-       'least std (0: off)'),
-    _p('collision', 'turn_by_model', None, None,
-       "IMM Kalman: hypotheses from each model by its weight, only the manoeuvring model's "
-       'carrying the observed turn'),
     _p('collision', 'seed', 0, 2 ** 31 - 1, 'random seed of the motion hypotheses'),
     _p('ego', 'length', 1.0, 20.0, 'ego vehicle length (m)'),
     _p('ego', 'width', 0.5, 4.0, 'ego vehicle width (m)'),

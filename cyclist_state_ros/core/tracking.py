@@ -430,28 +430,9 @@ class ConstantVelocityKalman:
                              np.array([math.hypot(x[2], x[3])]), np.zeros(1))
 
     def samples(self, n: int, rng: np.random.Generator) -> MotionSamples:
-        return self.model_samples(n, rng, by_model=False)[0]
-
-    def model_samples(self, n: int, rng: np.random.Generator,
-                      by_model: bool = True) -> tuple[MotionSamples, np.ndarray]:
-        """n motion hypotheses and the model each came from (the last = the manoeuvring one):
-        by_model draws each model's Gaussian in proportion to its weight (the IMM mixture
-        itself), otherwise all from the mixture's moment-matched Gaussian (model -1)."""
-        if by_model and len(self.models) > 1:
-            which = rng.choice(len(self.models), size=n, p=self.mu / self.mu.sum())
-            s = np.empty((n, 4))
-            for k, kf in enumerate(self.models):
-                rows = which == k
-                s[rows] = gaussian_samples(kf.x, kf.P, int(rows.sum()), rng)
-        else:
-            which = np.full(n, -1)
-            s = gaussian_samples(self.x, self.P, n, rng)
-        return (MotionSamples(s[:, :2], np.arctan2(s[:, 3], s[:, 2]),
-                              np.hypot(s[:, 2], s[:, 3]), np.zeros(n)), which)
-
-    def manoeuvre_weight(self) -> float:
-        """The IMM's weight of the manoeuvring model (0 for a single model)."""
-        return float(self.mu[-1]) if len(self.models) > 1 else 0.0
+        s = gaussian_samples(self.x, self.P, n, rng)
+        return MotionSamples(s[:, :2], np.arctan2(s[:, 3], s[:, 2]), np.hypot(s[:, 2], s[:, 3]),
+                             np.zeros(n))
 
 
 def _psd_sqrt(p: np.ndarray) -> np.ndarray:
@@ -798,13 +779,6 @@ class TrackerParams:
     gate_chi2: float = 13.8           # association gate on the squared Mahalanobis distance. 1-100.
     max_dt: float = 2.0               # a longer gap between frames restarts the tracks, s. 0.1-60.
     default_ego_speed: float = 0.0    # ego speed without odometry, m/s. 0-70.
-    # Fit a track's turn rate to the axis-ratio headings (resolved by the track's heading)
-    # rather than to the filtered heading, which lags a turn's start.
-    turn_from_axis_ratio: bool = False
-
-
-# Headings a track keeps: a turn-rate window (<= 8) and the baseline before it (<= 24).
-HEADING_HISTORY = 32
 
 
 @dataclass
@@ -818,7 +792,7 @@ class Track:
     speed_history: deque = field(default_factory=lambda: deque(maxlen=8))
     # (time, heading in a frame fixed to the road: base_link heading + the ego's yaw since the
     # track began) after each update: the turn a constant-velocity filter does not carry.
-    heading_history: deque = field(default_factory=lambda: deque(maxlen=HEADING_HISTORY))
+    heading_history: deque = field(default_factory=lambda: deque(maxlen=8))
     ego_yaw: float = 0.0  # the ego's accumulated yaw since the track began, rad
     updates: int = 1
 
@@ -826,50 +800,25 @@ class Track:
     def confirmed(self) -> bool:
         return self.life.status == CONFIRMED
 
-    def record_speed(self, time: float, meas: CyclistMeasurement | None = None) -> None:
-        """After an update: the filtered speed, and the heading a turn rate is fitted to (the
-        axis-ratio heading of meas when the track's heading resolves it, else the filter's)."""
+    def record_speed(self, time: float) -> None:
         self.updates += 1
         if self.updates <= 6:
             return  # a new track's speed is still converging from its prior, not accelerating
         mean, _ = self.filter.mean_cov()
         self.speed_history.append((time, math.hypot(mean[2], mean[3])))
         heading = self.filter.responsive_heading()
-        if meas is not None:
-            measured = axis_ratio_heading(meas, heading, self.filter.heading_sigma())
-            if measured is not None:
-                heading = measured[0]
         self.heading_history.append((time, heading + self.ego_yaw))
 
     def acceleration(self, window: int = 8, min_span_s: float = 0.3) -> tuple[float, float]:
         """Least-squares slope of the last `window` speeds and its std (0, inf when too few)."""
         return _slope(self.speed_history, window, min_span_s)
 
-    def turn_rate(self, window: int = 8, min_span_s: float = 0.3,
-                  baseline: int = 0) -> tuple[float, float]:
-        """Least-squares slope of the last `window` (unwrapped) headings, rad/s, and its std.
-
-        With baseline >= 4 the std is at least what the scatter of up to `baseline` earlier
-        headings about their own line (the rider's weave and the measurement noise) gives such a
-        slope: a weaving rider's heading swing is not taken for a turn as readily as the same
-        change of a rider who rode straight.
-        """
+    def turn_rate(self, window: int = 8, min_span_s: float = 0.3) -> tuple[float, float]:
+        """Least-squares slope of the last `window` (unwrapped) headings, rad/s, and its std."""
         if len(self.heading_history) < 4:
             return 0.0, math.inf
-        t, h = np.array(self.heading_history).T
-        h = np.unwrap(h)
-        k = max(window, 4)
-        slope, sigma = _slope(list(zip(t[-k:], h[-k:])), window, min_span_s)
-        earlier = len(t) - k
-        if baseline >= 4 and earlier >= 4 and math.isfinite(sigma):
-            n = min(baseline, earlier)
-            tb, hb = t[-k - n:-k], h[-k - n:-k]
-            tbc = tb - tb.mean()
-            fit = hb.mean() + (tbc @ (hb - hb.mean()) / (tbc @ tbc)) * tbc
-            scatter = math.sqrt(float(np.sum((hb - fit) ** 2)) / (n - 2))
-            tc = t[-k:] - t[-k:].mean()
-            sigma = max(sigma, scatter / math.sqrt(float(tc @ tc)))
-        return slope, sigma
+        t, h = np.array(self.heading_history)[-max(window, 4):].T
+        return _slope(list(zip(t, np.unwrap(h))), window, min_span_s)
 
 
 def _slope(history, window: int, min_span_s: float) -> tuple[float, float]:
@@ -964,8 +913,7 @@ class CyclistTracker:
             self.tracks[r].filter.update(measurements[c])
             self.tracks[r].life.record(True, time)
             self.tracks[r].n_wheels = measurements[c].n_wheels
-            self.tracks[r].record_speed(
-                time, measurements[c] if self.params.turn_from_axis_ratio else None)
+            self.tracks[r].record_speed(time)
         for r in lost:
             self.tracks[r].life.record(False, time)
         self.tracks = [t for t in self.tracks if not t.life.dead(time)]
