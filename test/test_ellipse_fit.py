@@ -419,3 +419,13 @@ def test_normal_coverage_tells_an_ellipse_from_straight_poles():
     pole_cover = ellipse_fit._normal_coverage(row, ellipse_fit._edges(poles, params))[0]
     assert ring_cover == 1.0
     assert pole_cover <= 0.5 < ellipse_fit.BOX_FAMILY_MIN_COVERAGE
+
+
+def test_rectangle_outline_filling_its_box_is_no_wheel():
+    # A sign or window outline touches the box's inscribed ellipse on all four sides; the box
+    # family must not turn that into a wheel.
+    image = np.full((120, 120), 128, np.uint8)
+    cv2.rectangle(image, (20, 30), (100, 90), 40, 2, cv2.LINE_AA)
+    image = cv2.GaussianBlur(image, (0, 0), 1.0)
+    result = fit_wheel_ellipse_detailed(image, (20, 30, 100, 90))
+    assert result.ellipse is None and result.reason

@@ -120,11 +120,13 @@ EDGE_ON_MIN_SPAN = 0.7
 # support x box IoU < BOX_FAMILY_BELOW), ellipses whose bounds are the box (shrunk by each of
 # BOX_FAMILY_SCALES, BOX_FAMILY_ANGLES angles) are tried too: the BOX_FAMILY_KEEP best backed
 # within BOX_FAMILY_TOLS[0] px are refined onto the edges with each tolerance in turn and kept
-# when backed in >= BOX_FAMILY_MIN_COVERAGE of the normal-direction sectors (each
+# when backed in >= BOX_FAMILY_MIN_COVERAGE of the 16 normal-direction sectors (each
 # >= SECTOR_MIN_BACKED backed). Renderer crops, seeds 200 + 400 (tuning), F 0.844 without:
-# 0.864 with no coverage rule (but straight poles then back a thin box's ellipse), coverage
-# 0.625 / 0.75 / 0.875 (sector 0.25): 0.856 / 0.859 / 0.847, clutter boxes falsely fitted
-# 5 / 4 / 4 of 200 (4 without the family); below 0.35 / 0.4 / 0.45 / 0.5 / 0.55: F 0.856 /
+# 0.864 with no coverage rule (but straight poles then back a thin box's ellipse); 16 sectors,
+# coverage 0.375 / 0.4375 / 0.5 / 0.5625 / 0.625: 0.865 / 0.864 / 0.865 / 0.865 / 0.863 with
+# 5 / 5 / 4 / 4 / 4 of 200 random clutter boxes (lines, poles, rectangles) falsely fitted (4
+# without the family); 8 sectors, 0.625 / 0.75: 0.856 / 0.859, 5 / 4 false;
+# sector backing 0.5: 0.863; below 0.35 / 0.4 / 0.45 / 0.5 / 0.55 (8 sectors): F 0.856 /
 # 0.854 / 0.859 / 0.859 / 0.859, less time the lower; scales (0.88, 0.94, 1) 0.854 (before
 # the coverage rule; (0.9, 1) 0.864 then), 8 angles 0.840, one tolerance (4) 0.851, keep 1
 # or 2: 0.856.
@@ -133,7 +135,7 @@ BOX_FAMILY_SCALES = (0.9, 1.0)
 BOX_FAMILY_ANGLES = 12
 BOX_FAMILY_KEEP = 3
 BOX_FAMILY_TOLS = (4.0, 2.5)
-BOX_FAMILY_MIN_COVERAGE = 0.75
+BOX_FAMILY_MIN_COVERAGE = 0.5625
 SECTOR_MIN_BACKED = 0.25
 RIM_TO_TYRE_SCALES = (1.06, 1.45)
 RIM_TO_TYRE_RATIO = 0.87
@@ -719,7 +721,7 @@ def _support(geo: np.ndarray, e: _Edges, n_samples: int = 96, maps: np.ndarray |
     return support, seen / total
 
 
-def _normal_coverage(geo: np.ndarray, e: _Edges, sectors: int = 8, per_sector: int = 8
+def _normal_coverage(geo: np.ndarray, e: _Edges, sectors: int = 16, per_sector: int = 4
                      ) -> np.ndarray:
     """Fraction of `sectors` equal ranges of the edge-normal direction (in the ellipse's frame)
     in which >= SECTOR_MIN_BACKED of the ellipse's points are backed by an edge (the polarity
