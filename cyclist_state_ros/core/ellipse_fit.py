@@ -327,6 +327,9 @@ class _Arcs:
     scale: float               # normalised = (pixel - origin) / scale
 
 
+_UPPER = np.triu_indices(6)                 # the distinct entries of a symmetric 6x6
+
+
 def _design(u: np.ndarray, v: np.ndarray) -> np.ndarray:
     return np.stack([u * u, u * v, v * v, u, v, np.ones_like(u)], axis=1)
 
@@ -340,6 +343,7 @@ def _ring_runs_table() -> np.ndarray:
 
 
 _RING_RUNS = _ring_runs_table()
+_JUNCTION_CODE = _RING_RUNS >= 3
 # Ring position k's weight 2^k at its offset from the centre (top, top-right, ..., top-left).
 _RING_KERNEL = np.array([[128, 1, 2], [64, 0, 4], [32, 16, 8]], np.float32)
 
@@ -350,9 +354,11 @@ def _junctions(mask: np.ndarray) -> np.ndarray:
     Counting runs (not neighbours) leaves the 4-connected staircases of Canny lines intact. The
     ring pattern is one 3x3 correlation (one bit per neighbour), its run count a table look-up.
     """
-    code = cv2.filter2D((mask > 0).astype(np.float32), -1, _RING_KERNEL,
+    set_pixels = mask > 0
+    # The code is an exact integer 0-255: an 8-bit output loses nothing.
+    code = cv2.filter2D(set_pixels.view(np.uint8), cv2.CV_8U, _RING_KERNEL,
                         borderType=cv2.BORDER_CONSTANT)
-    return (_RING_RUNS[code.astype(np.uint8)] >= 3) & (mask > 0)
+    return _JUNCTION_CODE[code] & set_pixels
 
 
 def _arcs(e: _Edges, params: EllipseFitParams, diagonal: bool = False) -> _Arcs:
@@ -380,7 +386,7 @@ def _arcs(e: _Edges, params: EllipseFitParams, diagonal: bool = False) -> _Arcs:
                   np.zeros((1, 6, 6)), np.zeros((1, 6, 6)), origin, scale)
     if n_total == 0:
         return empty
-    ys, xs = np.nonzero(labels)
+    ys, xs = np.nonzero(mask)                 # where labels > 0 (uint8: faster to scan)
     lab = labels[ys, xs] - 1
     below = ys > h
     ys = np.where(below, ys - (h + 1), ys)
@@ -430,8 +436,12 @@ def _arcs(e: _Edges, params: EllipseFitParams, diagonal: bool = False) -> _Arcs:
     d = _design(u, v)
     starts = np.r_[0, np.nonzero(np.diff(lab))[0] + 1]
     n = idx.size
+    # Per arc, the sums of d d^T over its pixels: the 21 distinct products, mirrored.
+    rows, cols = _UPPER
+    upper = np.add.reduceat(d[:, rows] * d[:, cols], starts, axis=0)
     scatter = np.zeros((n + 1, 6, 6))
-    scatter[:n] = np.add.reduceat(d[:, :, None] * d[:, None, :], starts, axis=0)
+    scatter[:n, rows, cols] = upper
+    scatter[:n, cols, rows] = upper
     return _Arcs(quadrant[idx], np.stack([x_min, y_min, x_max, y_max], 1)[idx], length[idx],
                  np.stack([mx, my], 1)[idx], scatter, _gradient_scatter(scatter), origin, scale)
 
