@@ -801,7 +801,7 @@ def _inlier_mask(geo: np.ndarray, pts: np.ndarray, grads: np.ndarray, tol: float
     # Gradient of the implicit function in pixels, for the Sampson distance and the normal.
     gx = 2 * (uu * ca / a - vv * sa / b)
     gy = 2 * (uu * sa / a + vv * ca / b)
-    norm = np.hypot(gx, gy) + 1e-12
+    norm = np.sqrt(gx * gx + gy * gy) + 1e-12          # (np.hypot is several times slower)
     dist = np.abs(uu * uu + vv * vv - 1.0) / norm
     gnorm = np.hypot(grads[:, 0], grads[:, 1])[None] + 1e-12
     cos = np.abs(grads[None, :, 0] * gx + grads[None, :, 1] * gy) / (gnorm * norm)
