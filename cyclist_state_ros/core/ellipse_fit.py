@@ -626,12 +626,19 @@ def _eigenvectors_3x3(m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     lam = roots.real
     shifted = m[:, None, :, :] - lam[:, :, None, None] * np.eye(3)[None, None]
     r0, r1, r2 = shifted[:, :, 0, :], shifted[:, :, 1, :], shifted[:, :, 2, :]
-    crosses = np.stack([np.cross(r0, r1), np.cross(r0, r2), np.cross(r1, r2)], axis=2)
-    norms = np.linalg.norm(crosses, axis=3)
+    crosses = np.stack([_cross(r0, r1), _cross(r0, r2), _cross(r1, r2)], axis=2)
+    norms = np.sqrt((crosses * crosses).sum(axis=3))
     pick = np.argmax(norms, axis=2)
     vec = np.take_along_axis(crosses, pick[:, :, None, None], axis=2)[:, :, 0, :]
-    vec = vec / np.maximum(np.linalg.norm(vec, axis=2, keepdims=True), 1e-300)
+    vec = vec / np.maximum(np.sqrt((vec * vec).sum(axis=2, keepdims=True)), 1e-300)
     return np.transpose(vec, (0, 2, 1)), real
+
+
+def _cross(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Cross products of 3-vectors along the last axis (np.cross, without its overhead)."""
+    return np.stack([u[..., 1] * v[..., 2] - u[..., 2] * v[..., 1],
+                     u[..., 2] * v[..., 0] - u[..., 0] * v[..., 2],
+                     u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]], axis=-1)
 
 
 def _fit(arcs: _Arcs, combos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
