@@ -120,16 +120,16 @@ EDGE_ON_MIN_SPAN = 0.7
 # support x box IoU < BOX_FAMILY_BELOW), ellipses whose bounds are the box (shrunk by each of
 # BOX_FAMILY_SCALES, BOX_FAMILY_ANGLES angles) are tried too: the BOX_FAMILY_KEEP best backed
 # within BOX_FAMILY_TOLS[0] px are refined onto the edges with each tolerance in turn and kept
-# when backed in >= BOX_FAMILY_MIN_COVERAGE of the 16 normal-direction sectors (each
-# >= SECTOR_MIN_BACKED backed). Renderer crops, seeds 200 + 400 (tuning), F 0.844 without:
-# 0.864 with no coverage rule (but straight poles then back a thin box's ellipse); 16 sectors,
-# coverage 0.375 / 0.4375 / 0.5 / 0.5625 / 0.625: 0.865 / 0.864 / 0.865 / 0.865 / 0.863 with
-# 5 / 5 / 4 / 4 / 4 of 200 random clutter boxes (lines, poles, rectangles) falsely fitted (4
-# without the family); 8 sectors, 0.625 / 0.75: 0.856 / 0.859, 5 / 4 false;
-# sector backing 0.5: 0.863; below 0.35 / 0.4 / 0.45 / 0.5 / 0.55 (8 sectors): F 0.856 /
-# 0.854 / 0.859 / 0.859 / 0.859, less time the lower; scales (0.88, 0.94, 1) 0.854 (before
-# the coverage rule; (0.9, 1) 0.864 then), 8 angles 0.840, one tolerance (4) 0.851, keep 1
-# or 2: 0.856.
+# when >= BOX_FAMILY_MIN_COVERAGE of the 16 normal-direction sectors are each
+# >= SECTOR_MIN_BACKED backed. Renderer crops, synth seeds 200 + 400 (tuning): F 0.844
+# without the family, 0.865 with it; without the coverage rule 0.864, but two straight poles
+# then back a thin box's inscribed ellipse. Coverage 0.375 / 0.4375 / 0.5 / 0.5625 / 0.625:
+# F 0.865 / 0.864 / 0.865 / 0.865 / 0.863, and of 200 random clutter boxes (lines, poles,
+# rectangles; 4 falsely fitted without the family) 5 / 5 / 4 / 4 / 4 falsely fitted; 8
+# sectors at 0.625 / 0.75: 0.856 / 0.859; sector backing 0.5: 0.863. Earlier choices (8
+# sectors): below 0.35 / 0.4 / 0.45 / 0.5 / 0.55: 0.856 / 0.854 / 0.859 / 0.859 / 0.859 (the
+# lower, the fewer boxes pay for it); scales (0.8, 0.9, 1) 0.854, (0.85, 1) 0.847; 8 angles
+# 0.840; one tolerance (4 px) 0.854, (5, 2) 0.867; keep 1 or 2: 0.856.
 BOX_FAMILY_BELOW = 0.45
 BOX_FAMILY_SCALES = (0.9, 1.0)
 BOX_FAMILY_ANGLES = 12
@@ -820,6 +820,7 @@ def _half_extents(geo: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     c, s = np.cos(geo[:, 4]), np.sin(geo[:, 4])
     return np.hypot(geo[:, 2] * c, geo[:, 3] * s), np.hypot(geo[:, 2] * s, geo[:, 3] * c)
 
+
 def _refine_batch(geo: np.ndarray, support: np.ndarray, e: _Edges, tol: float
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Refits each ellipse to all agreeing edge pixels near it; keeps a refit that is at least as
@@ -1048,11 +1049,12 @@ def _box_family(box: np.ndarray, min_minor: float, min_axis_ratio: float) -> np.
     of BOX_FAMILY_ANGLES (over [0, pi)). Candidates only: each is scored and refined on the edges
     like the arc-based ones."""
     cx, cy = 0.5 * (box[0] + box[2]), 0.5 * (box[1] + box[3])
+    th = np.linspace(0.0, np.pi, BOX_FAMILY_ANGLES, endpoint=False)
+    c2 = np.cos(2 * th)
     rows = []
     for s in BOX_FAMILY_SCALES:
         w, h = 0.5 * s * (box[2] - box[0]), 0.5 * s * (box[3] - box[1])
-        th = np.linspace(0.0, np.pi, BOX_FAMILY_ANGLES, endpoint=False)
-        c2 = np.cos(2 * th)
+        # At 45 degrees (c2 = 0) only a square box has such ellipses (circles): skipped.
         with np.errstate(divide='ignore', invalid='ignore'):
             diff = (w * w - h * h) / c2
         total = w * w + h * h
