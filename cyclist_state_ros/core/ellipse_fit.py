@@ -711,25 +711,33 @@ def _visible_fraction(geo: np.ndarray, shape: tuple[int, int], n_samples: int = 
     return (weight * inside).sum(axis=1) / weight.sum(axis=1)
 
 
+def _backed(px: np.ndarray, py: np.ndarray, normal_angle: np.ndarray, maps: np.ndarray
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """At points (px, py) with outward normals at normal_angle (rad, image frame): (inside the
+    image, backed by an edge whose gradient follows the outward normal, ... the inward one),
+    from support maps (N_BINS, H, W). Consistent gradient: one polarity all round (object
+    darker or brighter than its surroundings), so the edge direction follows one of the two."""
+    h, w = maps.shape[1:]
+    xi = np.rint(px).astype(np.int64)
+    yi = np.rint(py).astype(np.int64)
+    visible = (xi >= 0) & (xi < w) & (yi >= 0) & (yi < h)
+    normal_bin = (np.floor((normal_angle % (2 * np.pi)) * (_N_BINS / (2 * np.pi)))
+                  .astype(np.int64) % _N_BINS)
+    hit_out = np.zeros_like(visible)
+    hit_in = np.zeros_like(visible)
+    yv, xv, bv = yi[visible], xi[visible], normal_bin[visible]
+    hit_out[visible] = maps[bv, yv, xv]
+    hit_in[visible] = maps[(bv + _N_BINS // 2) % _N_BINS, yv, xv]
+    return visible, hit_out, hit_in
+
+
 def _support(geo: np.ndarray, e: _Edges, n_samples: int = 96, maps: np.ndarray | None = None
              ) -> tuple[np.ndarray, np.ndarray]:
     """(support over the visible perimeter, visible fraction of the perimeter) per ellipse;
     maps: other support maps than e's (edges within 1 px), e.g. a wider tolerance."""
-    h, w = e.edges.shape
     px, py, nx, ny, weight = _perimeter_samples(geo, n_samples)
-    xi = np.rint(px).astype(np.int64)
-    yi = np.rint(py).astype(np.int64)
-    visible = (xi >= 0) & (xi < w) & (yi >= 0) & (yi < h)
-    normal_bin = (np.floor((np.arctan2(ny, nx) % (2 * np.pi)) * (_N_BINS / (2 * np.pi)))
-                  .astype(np.int64) % _N_BINS)
-    # Consistent gradient: one polarity all round (object darker or brighter than its
-    # surroundings), so the edge direction must follow the outward or the inward normal.
-    hit_out = np.zeros_like(visible)
-    hit_in = np.zeros_like(visible)
-    yv, xv, bv = yi[visible], xi[visible], normal_bin[visible]
-    maps = e.support_maps if maps is None else maps
-    hit_out[visible] = maps[bv, yv, xv]
-    hit_in[visible] = maps[(bv + _N_BINS // 2) % _N_BINS, yv, xv]
+    visible, hit_out, hit_in = _backed(px, py, np.arctan2(ny, nx),
+                                       e.support_maps if maps is None else maps)
     total = weight.sum(axis=1)
     seen = (weight * visible).sum(axis=1)
     backed = np.maximum((weight * hit_out).sum(axis=1), (weight * hit_in).sum(axis=1))
@@ -746,22 +754,13 @@ def _normal_coverage(geo: np.ndarray, e: _Edges, sectors: int = 16, per_sector: 
     or a kerb back only one or two directions, however well they line up with its sides.
     Points are spaced evenly in the normal's angle phi (t = atan2(b sin phi, a cos phi)), so the
     tips of a thin ellipse, where the normal turns fastest, get their share."""
-    h, w = e.edges.shape
     phi = (np.arange(sectors * per_sector) + 0.5) * (2 * np.pi / (sectors * per_sector))
     cx, cy, a, b, ang = (geo[:, k:k + 1] for k in range(5))
     t = np.arctan2(b * np.sin(phi)[None], a * np.cos(phi)[None])
     ca, sa = np.cos(ang), np.sin(ang)
     px = cx + a * np.cos(t) * ca - b * np.sin(t) * sa
     py = cy + a * np.cos(t) * sa + b * np.sin(t) * ca
-    xi, yi = np.rint(px).astype(np.int64), np.rint(py).astype(np.int64)
-    visible = (xi >= 0) & (xi < w) & (yi >= 0) & (yi < h)
-    normal_angle = (phi[None] + ang) % (2 * np.pi)
-    normal_bin = (np.floor(normal_angle * (_N_BINS / (2 * np.pi))).astype(np.int64) % _N_BINS)
-    hit_out = np.zeros_like(visible)
-    hit_in = np.zeros_like(visible)
-    yv, xv, bv = yi[visible], xi[visible], normal_bin[visible]
-    hit_out[visible] = e.support_maps[bv, yv, xv]
-    hit_in[visible] = e.support_maps[(bv + _N_BINS // 2) % _N_BINS, yv, xv]
+    _, hit_out, hit_in = _backed(px, py, phi[None] + ang, e.support_maps)
     hit = np.where((hit_out.sum(axis=1) >= hit_in.sum(axis=1))[:, None], hit_out, hit_in)
     backed = hit.reshape(len(geo), sectors, per_sector).mean(axis=2)
     return (backed >= SECTOR_MIN_BACKED).mean(axis=1)
