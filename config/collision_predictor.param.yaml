@@ -49,7 +49,7 @@
       init_speed_sigma: 3.0          # prior std of a new track's speed (m/s) [0.1, 20]
       init_across_speed_sigma: 0.3   # least prior speed std across a new track's measured heading (m/s) [0.01, 20]
       max_heading_sigma_for_prior: 0.5  # a noisier measured heading does not shape a new track's velocity prior (rad) [0, 3.2]
-      heading_weave_sigma: 0.1       # std of the frame heading about the mean motion (a rider's weave), added to the heading measurement's (rad) [0, 0.5]
+      heading_weave_sigma: 0.2       # std of the frame heading about the mean motion (a rider's weave), added to the heading measurement's (rad) [0, 0.5]
       max_speed: 12.0                # largest cyclist speed the particles allow (m/s) [1, 40]
       n_particles: 1000              # particle filter size [50, 20000]
       ct_switch_updates: 4           # CV updates before the coordinated-turn UKF starts [2, 50]
@@ -82,7 +82,7 @@
       hold_s: 0.5                    # a shown level lasts at least this long (s) [0, 5]
       p_hysteresis: 0.1              # probability slack that keeps a shown level [0, 0.5]
       ttc_hysteresis_s: 0.3          # TTC slack that keeps a shown level (s) [0, 3]
-      turn_decay_s: 2.0              # time constant of a predicted turn's fading (s) [0.1, 100]
+      turn_decay_s: 4.0              # time constant of a predicted turn's fading (s) [0.1, 100]
       use_observed_acceleration: true  # carry the track's recent speed change over the horizon
       accel_window: 5                # recent track speeds the acceleration is fitted to [4, 8]
       accel_significance: 3.0        # an observed acceleration moves the mean beyond this many stds [0, 10]
@@ -91,7 +91,7 @@
       use_observed_turn_rate: true   # constant-velocity filter: carry the track's recent heading change over the horizon
       turn_significance: 3.0         # an observed turn rate moves the mean beyond this many stds [0, 10]
       max_observed_turn_rate: 1.0    # clip of the observed turn rate (rad/s) [0, 3]
-      turn_window: 8                 # recent track headings the turn rate is fitted to [4, 8]
+      turn_window: 6                 # recent track headings the turn rate is fitted to [4, 8]
       min_observed_turn_rate: 0.25   # slower observed heading changes are a weave, not a turn (rad/s) [0, 2]
       seed: 0                        # random seed of the motion hypotheses [0, 2.14748e+09]
     ego:

@@ -280,7 +280,9 @@ def test_imm_weights_its_models_by_the_measured_heading_too():
     from cyclist_state_ros.core.tracking import ConstantVelocityKalman
 
     def steady_weight(last_heading: float) -> float:
-        filt = ConstantVelocityKalman(_position_measurement((10.0, 0.0)), FilterParams())
+        # A small weave std, so that a 0.25 rad frame turn is well beyond it.
+        filt = ConstantVelocityKalman(_position_measurement((10.0, 0.0)),
+                                      FilterParams(heading_weave_sigma=0.1))
         for k in range(1, 21):  # 2 s steady at 4 m/s along +x
             filt.predict(0.1)
             filt.update(_position_measurement((10.0 + 0.4 * k, 0.0), heading=0.0,

@@ -45,7 +45,7 @@ class CollisionParams:
     hold_s: float = 0.5               # a shown level lasts at least this long, s. 0-5.
     p_hysteresis: float = 0.1         # a shown level stays while p >= threshold - this. 0-0.5.
     ttc_hysteresis_s: float = 0.3     # ... and TTC <= threshold + this, s. 0-3.
-    turn_decay_s: float = 2.0         # time constant of a predicted turn's fading, s. 0.1-100.
+    turn_decay_s: float = 4.0         # time constant of a predicted turn's fading, s. 0.1-100.
     use_observed_acceleration: bool = True  # carry the track's recent speed change forward
     accel_window: int = 5             # recent track speeds the acceleration is fitted to. 4-8.
     accel_significance: float = 3.0   # |a| must exceed this many stds to move the mean. 0-10.
@@ -55,7 +55,7 @@ class CollisionParams:
     use_observed_turn_rate: bool = True
     turn_significance: float = 3.0    # |omega| must exceed this many stds to move the mean. 0-10.
     max_observed_turn_rate: float = 1.0  # clip of the observed turn rate, rad/s. 0-3.
-    turn_window: int = 8              # recent track headings the turn rate is fitted to. 4-8.
+    turn_window: int = 6              # recent track headings the turn rate is fitted to. 4-8.
     min_observed_turn_rate: float = 0.25  # slower heading changes are a weave, not a turn, rad/s.
     seed: int = 0                     # random seed of the hypotheses
 

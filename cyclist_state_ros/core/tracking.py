@@ -62,7 +62,9 @@ class FilterParams:
     axis_ratio_heading_update: bool = True
     # The wheels measure the bicycle frame's heading, which a weaving rider swings about the
     # direction of the mean motion: this std is added to the heading measurement's, rad. 0-0.5.
-    heading_weave_sigma: float = 0.1
+    # The weave is correlated over a second or more, not independent per frame: a sharp
+    # axis-ratio heading every frame would otherwise steer the velocity along it.
+    heading_weave_sigma: float = 0.2
     min_speed_for_heading: float = 1.0  # below it, the heading is the geometric one, m/s. 0-5.
     half_wheelbase: float = 0.525     # single wheel -> cyclist centre offset, m. 0.2-1.
     seed: int = 0                     # particle filter random seed
