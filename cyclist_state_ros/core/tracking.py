@@ -149,7 +149,6 @@ class CyclistFilter(Protocol):
     def update(self, meas: CyclistMeasurement) -> None: ...
     def mean_cov(self) -> tuple[np.ndarray, np.ndarray]: ...  # (x, y, vx, vy), 4x4
     def heading(self) -> float: ...
-    def heading_sigma(self) -> float: ...
     # The heading a turn rate is measured on: heading() unless a model reacts quicker.
     def responsive_heading(self) -> float: ...
     def mean_motion(self) -> MotionSamples: ...
@@ -365,11 +364,12 @@ class ConstantVelocityKalman:
             if resolved is not None:
                 self.last_heading = resolved[0]
             return
-        resolved = resolve_heading(meas, motion_heading, self._motion_heading_sigma())
+        motion_sigma = self._motion_heading_sigma()
+        resolved = resolve_heading(meas, motion_heading, motion_sigma)
         if self.params.axis_ratio_heading_update:
             # The axis ratios alone, resolved by the motion, when sharper than the pair heading
             # (a rider seen nearly edge-on, whose rear->front vector is mostly range noise).
-            ratio = axis_ratio_heading(meas, motion_heading, self._motion_heading_sigma())
+            ratio = axis_ratio_heading(meas, motion_heading, motion_sigma)
             if ratio is not None and (resolved is None or ratio[1] < resolved[1]):
                 resolved = ratio
         if resolved is None:
