@@ -372,6 +372,7 @@ def test_box_family_members_have_the_box_as_bounds():
     box = np.array([10.0, 20.0, 50.0, 120.0])
     family = ellipse_fit._box_family(box, min_minor=2.0, min_axis_ratio=0.08)
     assert len(family) >= 2 * (ellipse_fit.BOX_FAMILY_ANGLES // 2)
+    assert len(np.unique(np.round(family, 6), axis=0)) == len(family)   # no ellipse twice
     hw, hh = ellipse_fit._half_extents(family)
     scales = sorted(ellipse_fit.BOX_FAMILY_SCALES)
     for s in scales:

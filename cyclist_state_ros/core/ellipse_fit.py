@@ -29,10 +29,10 @@ Steps, all vectorised over arcs and candidates:
 
 8. Box mode first adds candidates from the box itself where the arcs give none backed well
    (best support x box IoU < 0.45: a faint or broken tyre): ellipses whose bounds are the box
-   (or 90 % of it) at 12 angles, the 3 best backed within 4 px refined onto the edges (4, then
-   2.5 px), kept only when edges back them in most directions round the ellipse (straight
-   poles or a bar never do); from then on they compete like the arc-based ones and meet the
-   same support rules, so an empty or cluttered box still gives none.
+   (or 90 % of it) at 15-degree steps of orientation, the 2 best backed within 4 px refined
+   onto the edges (4, then 2.5 px), kept only when edges back them in most directions round the
+   ellipse (straight poles or a bar never do); from then on they compete like the arc-based ones
+   and meet the same support rules, so an empty or cluttered box still gives none.
    Box mode picks one ellipse: ranked by support x IoU of the ellipse's bounds with the box,
    over (1 + RESIDUAL_WEIGHT x RMS residual) so that the tighter of two alike-backed fits wins;
    then the tyre, not the rim: the largest well-supported ellipse concentric with the
@@ -118,7 +118,8 @@ EDGE_ON_MAX_LEAN = 0.5
 EDGE_ON_MIN_SPAN = 0.7
 # Box family (_with_box_family): when no arc-based candidate is backed well in the box (best
 # support x box IoU < BOX_FAMILY_BELOW), ellipses whose bounds are the box (shrunk by each of
-# BOX_FAMILY_SCALES, BOX_FAMILY_ANGLES angles) are tried too: the BOX_FAMILY_KEEP best backed
+# BOX_FAMILY_SCALES, BOX_FAMILY_ANGLES angles over [0, pi / 2): the ellipse found at angle th is
+# also the one at th + pi / 2, its axes swapped) are tried too: the BOX_FAMILY_KEEP best backed
 # within BOX_FAMILY_TOLS[0] px are refined onto the edges with each tolerance in turn and kept
 # when >= BOX_FAMILY_MIN_COVERAGE of the 16 normal-direction sectors are each
 # >= SECTOR_MIN_BACKED backed. Renderer crops, synth seeds 200 + 400 (tuning): F 0.844
@@ -129,11 +130,13 @@ EDGE_ON_MIN_SPAN = 0.7
 # sectors at 0.625 / 0.75: 0.856 / 0.859; sector backing 0.5: 0.863. Earlier choices (8
 # sectors): below 0.35 / 0.4 / 0.45 / 0.5 / 0.55: 0.856 / 0.854 / 0.859 / 0.859 / 0.859 (the
 # lower, the fewer boxes pay for it); scales (0.8, 0.9, 1) 0.854, (0.85, 1) 0.847; 8 angles
-# 0.840; one tolerance (4 px) 0.854, (5, 2) 0.867; keep 1 or 2: 0.856.
+# 0.840; one tolerance (4 px) 0.854, (5, 2) 0.867; keep 1 or 2: 0.856. These were measured with
+# angles over [0, pi), so every member twice: 12 and 8 angles there are 6 and 4 here, keep 3 there
+# is keep 2 here, keep 1 or 2 there keep 1 here.
 BOX_FAMILY_BELOW = 0.45
 BOX_FAMILY_SCALES = (0.9, 1.0)
-BOX_FAMILY_ANGLES = 12
-BOX_FAMILY_KEEP = 3
+BOX_FAMILY_ANGLES = 6
+BOX_FAMILY_KEEP = 2
 BOX_FAMILY_TOLS = (4.0, 2.5)
 BOX_FAMILY_MIN_COVERAGE = 0.5625
 SECTOR_MIN_BACKED = 0.25
@@ -829,7 +832,9 @@ def _refine_batch(geo: np.ndarray, support: np.ndarray, e: _Edges, tol: float
     if not len(geo):
         return geo, support, np.zeros(0), np.zeros(0)
     pts, grads = _edge_pixels(e)
-    # Only edge pixels near the ellipses' bounds can be inliers (the crop's margin is wide).
+    # Only edge pixels near the ellipses' bounds are looked at (the crop's margin is wide). Those
+    # farther than 3 tol are > 3 tol from every ellipse; the Sampson distance can still rate a
+    # few of them within tol (beyond a thin ellipse's tips), so this drops only false inliers.
     hw, hh = _half_extents(geo)
     reach = 3.0 * tol
     near = ((pts[:, 0] >= (geo[:, 0] - hw).min() - reach)
@@ -1035,25 +1040,32 @@ def _best_box_prior(scored: _Scored, box: np.ndarray) -> float:
     """The best support x box IoU among candidates that could be picked (0 when none)."""
     if not len(scored.geo):
         return 0.0
-    iou = _bbox_iou(scored.geo, box)
-    usable = ((scored.visible >= 0.5) & (iou >= 0.3)
-              & (_box_overshoot(scored.geo, box) <= MAX_BOX_OVERSHOOT))
-    return float(np.max(np.where(usable, scored.support * iou, 0.0)))
+    iou, fits = _fits_box(scored.geo, scored.visible, box)
+    return float(np.max(np.where(fits, scored.support * iou, 0.0)))
+
+
+def _fits_box(geo: np.ndarray, visible: np.ndarray, box: np.ndarray
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """(box IoU of each ellipse's bounds, whether the ellipse may be the box's wheel as far as
+    visibility and box fit go: >= half its perimeter in the crop, IoU >= 0.3, no overshoot)."""
+    iou = _bbox_iou(geo, box)
+    return iou, (visible >= 0.5) & (iou >= 0.3) & (_box_overshoot(geo, box) <= MAX_BOX_OVERSHOOT)
 
 
 def _box_family(box: np.ndarray, min_minor: float, min_axis_ratio: float) -> np.ndarray:
     """Ellipses whose bounds are the box (or the box shrunk about its centre by the factors in
     BOX_FAMILY_SCALES, for loose boxes): for bounds half-width W and half-height H, an ellipse
     at angle th has a^2 + b^2 = W^2 + H^2 and a^2 - b^2 = (W^2 - H^2) / cos 2 th; one per angle
-    of BOX_FAMILY_ANGLES (over [0, pi)). Candidates only: each is scored and refined on the edges
-    like the arc-based ones."""
+    of BOX_FAMILY_ANGLES over [0, pi / 2) (th + pi / 2 gives the same ellipse again). Candidates
+    only: each is scored and refined on the edges like the arc-based ones."""
     cx, cy = 0.5 * (box[0] + box[2]), 0.5 * (box[1] + box[3])
-    th = np.linspace(0.0, np.pi, BOX_FAMILY_ANGLES, endpoint=False)
+    th = np.linspace(0.0, np.pi / 2, BOX_FAMILY_ANGLES, endpoint=False)
     c2 = np.cos(2 * th)
     rows = []
     for s in BOX_FAMILY_SCALES:
         w, h = 0.5 * s * (box[2] - box[0]), 0.5 * s * (box[3] - box[1])
-        # At 45 degrees (c2 = 0) only a square box has such ellipses (circles): skipped.
+        # At 45 degrees (c2 = 0) only a square box has such ellipses (circles, which th = 0
+        # gives already): skipped.
         with np.errstate(divide='ignore', invalid='ignore'):
             diff = (w * w - h * h) / c2
         total = w * w + h * h
@@ -1331,9 +1343,8 @@ def fit_wheel_ellipse_detailed(image: np.ndarray, box, params: EllipseFitParams 
     if not len(scored.geo):
         return BoxFit(None, f'no ellipse candidates from {scored.n_arcs} arcs', scored.n_arcs,
                       scored.n_candidates)
-    iou = _bbox_iou(scored.geo, box_work)
-    usable = ((scored.visible >= 0.5) & (iou >= 0.3) & (scored.support >= 0.8 * params.min_support)
-              & (_box_overshoot(scored.geo, box_work) <= MAX_BOX_OVERSHOOT))
+    iou, fits = _fits_box(scored.geo, scored.visible, box_work)
+    usable = fits & (scored.support >= 0.8 * params.min_support)
     if not usable.any():
         return BoxFit(None, f'no candidate fits the box (best support '
                       f'{scored.support.max():.2f})', scored.n_arcs, scored.n_candidates)
@@ -1343,14 +1354,12 @@ def fit_wheel_ellipse_detailed(image: np.ndarray, box, params: EllipseFitParams 
     top = top[_cluster(geo[top], prior[top])[:N_REFINED]]
     geo, support, iou = geo[top], support[top], iou[top]
     geo, support, residual, visible = _refine_batch(geo, support, e, tol=1.5)
-    iou = _bbox_iou(geo, box_work)
+    iou, fits = _fits_box(geo, visible, box_work)
     score = support * iou / (1.0 + RESIDUAL_WEIGHT * residual)
     backed = ((support >= params.min_support)
               | ((support >= BOX_MATCH_SUPPORT_FACTOR * params.min_support)
                  & (iou >= BOX_MATCH_IOU)))
-    good = (backed & (visible >= 0.5) & (iou >= 0.3)
-            & (_box_overshoot(geo, box_work) <= MAX_BOX_OVERSHOOT)
-            & (residual <= params.max_residual))         # working-image px
+    good = backed & fits & (residual <= params.max_residual)         # working-image px
     if not good.any():
         k = int(np.argmax(support))  # say why the best-supported candidate failed
         failed = [name for name, ok in (
