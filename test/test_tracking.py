@@ -338,3 +338,37 @@ def test_axis_ratio_heading_beats_the_pair_vector_for_an_edge_on_rider():
             ratio_errors.append(abs(picked[0] - heading))
     assert len(ratio_errors) >= 0.8 * len(pair_errors)
     assert np.median(ratio_errors) < 0.5 * np.median(pair_errors)
+
+
+def test_robust_loglik_is_normalised_for_every_sigma():
+    """Particles weighed with different stds: the Gaussian part must integrate to the same mass,
+    or a broad (uninformative) prediction would score as well as a sharp one."""
+    from cyclist_state_ros.core.tracking import robust_loglik
+    residual = np.linspace(-5.0, 5.0, 200001)
+    step = residual[1] - residual[0]
+    masses = [float(np.sum(np.exp(robust_loglik(residual, s)) - 0.1) * step)
+              for s in (0.02, 0.2)]
+    assert masses == pytest.approx([0.9 * math.sqrt(2 * math.pi)] * 2, rel=1e-3)
+
+
+def test_kalman_takes_the_axis_ratio_heading_its_motion_resolves():
+    from cyclist_state_ros.core.tracking import ConstantVelocityKalman
+    heading, bearing = 0.05, -0.12
+
+    def last_heading(axis_ratio: bool) -> float:
+        params = FilterParams(axis_ratio_heading_update=axis_ratio, manoeuvre_accel_sigma=0.0)
+        filt = ConstantVelocityKalman(_position_measurement((20.0, -2.5)), params)
+        for k in range(1, 31):  # 3 s at 4 m/s along heading 0.05
+            filt.predict(0.1)
+            d = 0.4 * k
+            filt.update(_position_measurement((20.0 + d * math.cos(heading),
+                                               -2.5 + d * math.sin(heading))))
+        filt.predict(0.1)
+        meas = _ratio_measurement(bearing, [heading + 0.04 - bearing] * 2, 0.01)
+        meas.xy = np.array([20.0 + 12.4 * math.cos(heading), -2.5 + 12.4 * math.sin(heading)])
+        filt.update(meas)
+        return filt.last_heading
+
+    assert last_heading(True) == pytest.approx(heading + 0.04, abs=1e-6)
+    # Without it the position-only measurement leaves the motion's own heading.
+    assert abs(last_heading(False) - (heading + 0.04)) > 0.02

@@ -202,7 +202,7 @@ def axis_ratio_heading(meas: CyclistMeasurement, reference: float,
     angles, sigmas = [], []
     for bearing, delta, delta_sigma in zip(meas.wheel_bearing, meas.wheel_delta,
                                            meas.wheel_delta_sigma):
-        if not (math.isfinite(delta) and math.isfinite(delta_sigma)):
+        if not (math.isfinite(bearing) and math.isfinite(delta) and math.isfinite(delta_sigma)):
             continue
         picked = _pick_option(heading_candidates(bearing, delta), delta_sigma, reference,
                               reference_sigma)
@@ -604,6 +604,15 @@ class CoordinatedTurnUnscented:
         return MotionSamples(s[:, :2], s[:, 2], s[:, 3], s[:, 4])
 
 
+def robust_loglik(residual: np.ndarray | float, sigma: np.ndarray | float) -> np.ndarray:
+    """Log-likelihood (up to a constant) of a residual under 0.9 N(0, sigma) plus a 0.1 floor.
+
+    Normalised per sigma: where sigma differs between particles, a broad one must not score as
+    well as a sharp one that predicts as closely.
+    """
+    return np.log(0.9 * np.exp(-0.5 * (residual / sigma) ** 2) / sigma + 0.1)
+
+
 class CoordinatedTurnParticle:
     """Particle filter over (x, y, heading, speed, turn rate).
 
@@ -687,11 +696,6 @@ class CoordinatedTurnParticle:
             terms.append(-0.5 * np.einsum('ni,ij,nj->n', d, info, d))
         return np.logaddexp.reduce(np.stack(terms), axis=0)
 
-    def heading_sigma(self) -> float:
-        h = self.p[:, 2]
-        r = math.hypot(float(self.w @ np.cos(h)), float(self.w @ np.sin(h)))
-        return float(min(math.sqrt(-2.0 * math.log(max(r, 1e-12))), math.pi))
-
     def update(self, meas: CyclistMeasurement) -> None:
         loglik = self._position_loglik(meas)
         h = self.p[:, 2]
@@ -711,14 +715,14 @@ class CoordinatedTurnParticle:
                 diff = wrap_angle(2.0 * diff) / 2.0
             sigma = math.hypot(max(pair_sigma, 0.05), weave)
             # Mixed with a uniform floor: a wrong pair vector must not kill the right particles.
-            loglik += np.log(0.9 * np.exp(-0.5 * (diff / sigma) ** 2) + 0.1 * sigma)
+            loglik += robust_loglik(diff, sigma)
         if self.params.heading_update and (separate or not math.isfinite(pair_heading)):
             for b, q, qs, ce in zip(meas.wheel_bearing, meas.wheel_ratio, meas.wheel_ratio_sigma,
                                     meas.wheel_cos_elevation):
                 pred = ce * np.abs(np.sin(h - b))
                 # The weave turns the frame about the motion: in ratio units, per particle.
                 sigma = np.hypot(max(qs, 0.02), ratio_weave * ce * np.abs(np.cos(h - b)))
-                loglik += np.log(0.9 * np.exp(-0.5 * ((pred - q) / sigma) ** 2) + 0.1 * sigma)
+                loglik += robust_loglik(pred - q, sigma)
         logw = np.log(np.maximum(self.w, 1e-300)) + loglik
         logw -= logw.max()
         w = np.exp(logw)
