@@ -866,13 +866,6 @@ def _refine_batch(geo: np.ndarray, support: np.ndarray, e: _Edges, tol: float
     return geo, support, residual, _visible_fraction(geo, e.edges.shape)
 
 
-def _rms_distance(geo_row: np.ndarray, pts: np.ndarray) -> float:
-    """RMS Sampson distance (px) of points to an ellipse."""
-    if len(pts) == 0:
-        return float('nan')
-    return float(np.sqrt(np.mean(_point_distances(geo_row, pts) ** 2)))
-
-
 # ---------------------------------------------------------------------------------------------
 # Candidate generation + validation shared by both modes
 
@@ -1019,7 +1012,9 @@ def _with_box_family(scored: _Scored, e: _Edges, box: np.ndarray, min_minor: flo
     faint or broken tyre that gave no usable arcs), kept when the backing goes round them
     (_normal_coverage >= BOX_FAMILY_MIN_COVERAGE: no arcs vouch for their curvature, and two
     straight poles in a thin box back an inscribed ellipse's sides, never its ends). From then
-    on they are scored, refined, accepted or refused exactly like the arc-based ones."""
+    on they are scored, refined, accepted or refused like the arc-based ones; their bounds are
+    near the box's (IoU >= BOX_MATCH_IOU), so they usually get the lower support bar of
+    BOX_MATCH_SUPPORT_FACTOR."""
     family = _box_family(box, min_minor, params.min_axis_ratio)
     if not len(family):
         return scored
