@@ -1031,14 +1031,6 @@ def _with_box_family(scored: _Scored, e: _Edges, box: np.ndarray, min_minor: flo
                    scored.n_candidates + len(family))
 
 
-def _best_box_prior(scored: _Scored, box: np.ndarray) -> float:
-    """The best support x box IoU among candidates that could be picked (0 when none)."""
-    if not len(scored.geo):
-        return 0.0
-    iou, fits = _fits_box(scored.geo, scored.visible, box)
-    return float(np.max(np.where(fits, scored.support * iou, 0.0)))
-
-
 def _fits_box(geo: np.ndarray, visible: np.ndarray, box: np.ndarray
               ) -> tuple[np.ndarray, np.ndarray]:
     """(box IoU of each ellipse's bounds, whether the ellipse may be the box's wheel as far as
@@ -1333,12 +1325,15 @@ def fit_wheel_ellipse_detailed(image: np.ndarray, box, params: EllipseFitParams 
     # Box prior: the ellipse's bounding box should overlap the detection box.
     box_work = np.array([(x_min - cx0) * sx, (y_min - cy0) * sy,
                          (x_max - cx0) * sx, (y_max - cy0) * sy])
-    if _best_box_prior(scored, box_work) < BOX_FAMILY_BELOW:
+    iou, fits = _fits_box(scored.geo, scored.visible, box_work)
+    # The best support x box IoU among candidates that could be picked (0 when none).
+    best_prior = float(np.max(np.where(fits, scored.support * iou, 0.0), initial=0.0))
+    if best_prior < BOX_FAMILY_BELOW:
         scored = _with_box_family(scored, e, box_work, min_minor, params)
+        iou, fits = _fits_box(scored.geo, scored.visible, box_work)
     if not len(scored.geo):
         return BoxFit(None, f'no ellipse candidates from {scored.n_arcs} arcs', scored.n_arcs,
                       scored.n_candidates)
-    iou, fits = _fits_box(scored.geo, scored.visible, box_work)
     usable = fits & (scored.support >= 0.8 * params.min_support)
     if not usable.any():
         return BoxFit(None, f'no candidate fits the box (best support '
