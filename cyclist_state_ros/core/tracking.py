@@ -707,22 +707,22 @@ class CoordinatedTurnParticle:
                                     else (meas.heading, meas.heading_sigma))
         weave = self.params.heading_weave_sigma
         ratio_weave = weave if self.params.axis_ratio_heading_update else 0.0
-        if not self.params.heading_update:
-            pass
-        elif math.isfinite(pair_heading):
-            diff = wrap_angle(h - pair_heading)
-            if meas.heading_mod_pi:
-                diff = wrap_angle(2.0 * diff) / 2.0
-            sigma = math.hypot(max(pair_sigma, 0.05), weave)
-            # Mixed with a uniform floor: a wrong pair vector must not kill the right particles.
-            loglik += robust_loglik(diff, sigma)
-        if self.params.heading_update and (separate or not math.isfinite(pair_heading)):
-            for b, q, qs, ce in zip(meas.wheel_bearing, meas.wheel_ratio, meas.wheel_ratio_sigma,
-                                    meas.wheel_cos_elevation):
-                pred = ce * np.abs(np.sin(h - b))
-                # The weave turns the frame about the motion: in ratio units, per particle.
-                sigma = np.hypot(max(qs, 0.02), ratio_weave * ce * np.abs(np.cos(h - b)))
-                loglik += robust_loglik(pred - q, sigma)
+        if self.params.heading_update:
+            if math.isfinite(pair_heading):
+                diff = wrap_angle(h - pair_heading)
+                if meas.heading_mod_pi:
+                    diff = wrap_angle(2.0 * diff) / 2.0
+                sigma = math.hypot(max(pair_sigma, 0.05), weave)
+                # Mixed with a uniform floor: a wrong pair vector must not kill the right
+                # particles.
+                loglik += robust_loglik(diff, sigma)
+            if separate or not math.isfinite(pair_heading):
+                for b, q, qs, ce in zip(meas.wheel_bearing, meas.wheel_ratio,
+                                        meas.wheel_ratio_sigma, meas.wheel_cos_elevation):
+                    pred = ce * np.abs(np.sin(h - b))
+                    # The weave turns the frame about the motion: in ratio units, per particle.
+                    sigma = np.hypot(max(qs, 0.02), ratio_weave * ce * np.abs(np.cos(h - b)))
+                    loglik += robust_loglik(pred - q, sigma)
         logw = np.log(np.maximum(self.w, 1e-300)) + loglik
         logw -= logw.max()
         w = np.exp(logw)
