@@ -58,8 +58,8 @@ def plot_overlap_curves(curves: Mapping[str, Sequence[dict]], path: Path,
 def plot_collision_evaluation(results: Mapping[str, Sequence[SequenceResult]], path: Path,
                               min_lead_s: float = 1.0, title: str = '') -> Path:
     """Three panels per filter: warning lead times of the colliding cyclists (misses counted in
-    the legend), prediction error against horizon (median and 90th percentile), and the 1 s error against
-    the cyclist's range."""
+    the legend), prediction error against horizon (median and 90th percentile), and the 1 s
+    error against the cyclist's range."""
     if not results:
         raise ValueError('no results to plot')
     plt = _pyplot()
