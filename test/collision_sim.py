@@ -36,10 +36,13 @@ class SimScene:
     collision_time: float | None = None
 
 
-def wheel_ellipse(camera: CameraModel, xy: np.ndarray, heading: float,
-                  radius: float) -> Ellipse | None:
-    normal = np.array([-math.sin(heading), math.cos(heading), 0.0])
-    return camera.project_circle(np.array([xy[0], xy[1], radius]), normal, radius)
+def wheel_ellipse(camera: CameraModel, xy: np.ndarray, heading: float, radius: float,
+                  lean: float = 0.0) -> Ellipse | None:
+    """A wheel standing on the road at xy, leaning by `lean` (+ to its left) about its contact."""
+    sl, cl = math.sin(lean), math.cos(lean)
+    up = np.array([-math.sin(heading) * sl, math.cos(heading) * sl, cl])
+    normal = np.array([-math.sin(heading) * cl, math.cos(heading) * cl, -sl])
+    return camera.project_circle(np.array([xy[0], xy[1], 0.0]) + radius * up, normal, radius)
 
 
 def straight_scene(start_xy: tuple[float, float], heading: float, speed: float, ego_speed: float,
@@ -48,15 +51,37 @@ def straight_scene(start_xy: tuple[float, float], heading: float, speed: float, 
                    ego_yaw_rate: float = 0.0, labels: bool = True,
                    camera: CameraModel | None = None) -> SimScene:
     """A cyclist on a straight line in the world (base_link at t = 0), ego on an arc."""
+    return turning_scene(start_xy, heading, speed, ego_speed, turn_start=math.inf, turn_rate=0.0,
+                         duration=duration, fps=fps, wheel_diameter=wheel_diameter,
+                         wheelbase=wheelbase, noise_px=noise_px, seed=seed,
+                         ego_yaw_rate=ego_yaw_rate, labels=labels, camera=camera)
+
+
+def turning_scene(start_xy: tuple[float, float], heading: float, speed: float, ego_speed: float,
+                  turn_start: float, turn_rate: float, duration: float = 4.0, fps: float = 10.0,
+                  wheel_diameter: float = 0.66, wheelbase: float = 1.05, noise_px: float = 0.0,
+                  seed: int = 0, ego_yaw_rate: float = 0.0, labels: bool = True,
+                  camera: CameraModel | None = None) -> SimScene:
+    """A cyclist riding straight, then from turn_start on a circle at turn_rate (rad/s, + left),
+    leaning into it as a bicycle does (tan(lean) = speed * turn_rate / g)."""
     camera = camera or tdcb_default_camera(1024, 512)
     rng = np.random.default_rng(seed)
     ego = EgoVehicle()
     scene = SimScene(camera=camera, ego=ego, ego_speed=ego_speed, ego_yaw_rate=ego_yaw_rate)
     r = wheel_diameter / 2
-    hvec = np.array([math.cos(heading), math.sin(heading)])
+    lean_turning = math.atan(speed * turn_rate / 9.81)
     for k in range(int(round(duration * fps)) + 1):
         t = k / fps
-        mid_w = np.asarray(start_xy, dtype=float) + speed * t * hvec
+        t_straight = min(t, turn_start)
+        t_turn = t - t_straight
+        mid_w = (np.asarray(start_xy, dtype=float)
+                 + speed * t_straight * np.array([math.cos(heading), math.sin(heading)]))
+        head_w = heading + turn_rate * t_turn
+        if t_turn > 0 and abs(turn_rate) > 1e-9:
+            radius = speed / turn_rate
+            mid_w = mid_w + radius * np.array([math.sin(head_w) - math.sin(heading),
+                                               math.cos(heading) - math.cos(head_w)])
+        lean = lean_turning if t_turn > 0 else 0.0
         # Ego pose in the world, then the cyclist in the ego's base_link.
         yaw = ego_yaw_rate * t
         if abs(ego_yaw_rate) < 1e-9:
@@ -67,13 +92,13 @@ def straight_scene(start_xy: tuple[float, float], heading: float, speed: float, 
         c, s = math.cos(yaw), math.sin(yaw)
         to_base = np.array([[c, s], [-s, c]])
         mid = to_base @ (mid_w - (ex, ey))
-        h_base = heading - yaw
+        h_base = head_w - yaw
         hb = np.array([math.cos(h_base), math.sin(h_base)])
         if scene.collision_time is None and ego.contains(mid):
             scene.collision_time = t
         ellipses, wheel_labels = [], []
         for label, sign in ((WHEEL_FRONT, 0.5), (WHEEL_REAR, -0.5)):
-            e = wheel_ellipse(camera, mid + sign * wheelbase * hb, h_base, r)
+            e = wheel_ellipse(camera, mid + sign * wheelbase * hb, h_base, r, lean)
             inside = e is not None and 0 <= e.center_x < camera.width \
                 and 0 <= e.center_y < camera.height
             if not inside:
@@ -86,8 +111,9 @@ def straight_scene(start_xy: tuple[float, float], heading: float, speed: float, 
             ellipses.append(e)
             wheel_labels.append(label if labels else 0)
         frame = FrameInput(ellipses, np.array(wheel_labels, int))
+        velocity_w = speed * np.array([math.cos(head_w), math.sin(head_w)])
         scene.frames.append(SimFrame(time=t, frame=frame,
-                                     truth_xy=mid, truth_velocity=to_base @ (speed * hvec),
+                                     truth_xy=mid, truth_velocity=to_base @ velocity_w,
                                      truth_heading=h_base))
     return scene
 

@@ -300,3 +300,70 @@ def test_range_buckets_split_newborn_from_settled_tracks():
     far = summarize([result])['position_error_1s_by_range']['40-infm']
     assert far['samples'] == 2 and far['median_m'] == pytest.approx(2.0)
     assert far['samples_track_age_1s'] == 1 and far['median_m_track_age_1s'] == pytest.approx(1.0)
+
+
+def _first_warning(scene, filter_name, **collision_overrides):
+    import dataclasses
+    tracker_params, collision_params = load_predictor_params().with_filter(filter_name)
+    collision_params = dataclasses.replace(collision_params, **collision_overrides)
+    tracker = CyclistTracker(tracker_params)
+    predictor = CollisionPredictor(scene.ego, collision_params)
+    for f in scene.frames:
+        step = tracker.step(f.time, f.frame, scene.camera, scene.ego_speed, scene.ego_yaw_rate)
+        warnings = predictor.warnings(f.time, step.tracks, scene.ego_speed, scene.ego_yaw_rate)
+        if any(w.level >= LEVEL_WARNING for w in warnings):
+            return f.time
+    return None
+
+
+@pytest.mark.parametrize('filter_name', ['kalman', 'particle'])
+def test_a_leaning_rider_turning_across_is_warned_before_its_heading_changes(filter_name):
+    """An oncoming rider turns across the car's lane 2.4 s before contact: the lean shows the
+    turn at once, the heading only after it has swung."""
+    from collision_sim import turning_scene
+    scene = turning_scene((55.0, 3.5), math.pi, 4.0, 8.0, turn_start=2.0, turn_rate=0.35,
+                          duration=5.0, noise_px=1.0, seed=1)
+    assert scene.collision_time == pytest.approx(4.4, abs=0.05)
+    with_lean = _first_warning(scene, filter_name)
+    without = _first_warning(scene, filter_name, use_lean_turn_rate=False)
+    assert scene.collision_time - with_lean >= 1.8
+    assert with_lean <= without - 0.2
+
+
+@pytest.mark.parametrize('scenario, seed', [('same_direction', 10), ('oncoming', 22),
+                                            ('oncoming', 213)])
+def test_a_weaving_rider_is_not_a_turn(scenario, seed):
+    """Renderer riders whose weave swings their yaw rate by up to 1 rad/s (more than a turn's),
+    seen from a new track on: no swing is taken for a turn toward the car."""
+    from cyclist_state_ros.core.collision_metrics import run_sequence
+    from cyclist_state_ros.data.collision_eval_data import synthetic_jobs
+    seq = synthetic_jobs(1, seed, scenario, 60, 10.0, 2048, 1024, 1.0, 0.3,
+                         np.random.default_rng(seed))[0]()
+    assert not seq.collides
+    tracker_params, collision_params = load_predictor_params().with_filter('kalman')
+    result = run_sequence(seq, tracker_params, collision_params)
+    assert result.max_level <= LEVEL_CAUTION
+
+
+def test_a_heading_change_the_lean_does_not_show_is_not_carried():
+    """A constant-velocity track: its heading slope alone would turn the paths, unless the lean,
+    seen this frame, shows no such turn (a settling velocity, a weave's swing)."""
+    from cyclist_state_ros.core.collision import observed_turn_rate
+    from cyclist_state_ros.core.cyclist_association import TrackLife, TrackLifeParams
+    from cyclist_state_ros.core.tracking import ConstantVelocityKalman, Track
+    params = CollisionParams()
+    track = Track(id='c', filter=ConstantVelocityKalman.__new__(ConstantVelocityKalman),
+                  life=TrackLife(TrackLifeParams()))
+    for k in range(8):
+        track.heading_history.append((0.1 * k, 0.05 * k))  # 0.5 rad/s
+    track.life.last_update_time = 0.7
+    w, sigma, replaces = observed_turn_rate(track, params)
+    assert w == pytest.approx(0.5) and not replaces
+    for k in range(8):
+        track.lean_history.append((0.1 * k, 0.0, 0.05))
+    assert observed_turn_rate(track, params)[0] == 0.0
+    # A lean that shows the turn too (too young a track to call a lean turn): carried.
+    track.lean_history.clear()
+    for k in range(6, 8):
+        track.lean_history.append((0.1 * k, 0.5, 0.05))
+    assert observed_turn_rate(track, params)[0] == pytest.approx(0.5)

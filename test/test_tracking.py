@@ -372,3 +372,56 @@ def test_kalman_takes_the_axis_ratio_heading_its_motion_resolves():
     assert last_heading(True) == pytest.approx(heading + 0.04, abs=1e-6)
     # Without it the position-only measurement leaves the motion's own heading.
     assert abs(last_heading(False) - (heading + 0.04)) > 0.02
+
+
+def _track_with_leans(omegas, sigma=0.05):
+    """A confirmed track whose lean history holds these yaw rates, one per 0.1 s frame."""
+    from cyclist_state_ros.core.cyclist_association import TrackLife, TrackLifeParams
+    from cyclist_state_ros.core.tracking import Track
+    life = TrackLife(TrackLifeParams())
+    track = Track(id='cyclist_1', filter=None, life=life)
+    for k, w in enumerate(omegas):
+        track.lean_history.append((0.1 * k, float(w), sigma))
+    life.last_update_time = 0.1 * (len(omegas) - 1)
+    return track
+
+
+def test_lean_turn_rate_tells_a_turn_from_a_weave():
+    rng = np.random.default_rng(0)
+    straight = rng.normal(0.0, 0.05, 20)
+    turn = _track_with_leans(np.concatenate([straight, np.full(6, 0.35)]))
+    lean = turn.lean_turn_rate(window=2, weave_window=20)
+    assert lean.omega == pytest.approx(0.35)
+    assert lean.sigma == pytest.approx(0.05 / math.sqrt(2))
+    # The turn's own frames are not the weave: it is measured before the turn began.
+    assert lean.weave < 0.05 and lean.weave_frames >= 18  # a noise sample may join the run
+    # A weaving rider at the top of a swing: the swings before it are its weave.
+    t = 0.1 * np.arange(26)
+    weave = _track_with_leans(0.5 * np.sin(2 * math.pi * t / 2.0 + 1.0))
+    swing = weave.lean_turn_rate(window=2, weave_window=20)
+    assert abs(swing.omega) > 0.3 and swing.weave > 0.25
+
+
+def test_lean_turn_rate_needs_a_lean_this_frame_and_history_for_the_weave():
+    track = _track_with_leans(np.full(5, 0.3))
+    track.life.last_update_time += 0.1  # updated since, without a lean
+    assert math.isinf(track.lean_turn_rate().sigma)
+    young = _track_with_leans([0.0, 0.3, 0.3])
+    lean = young.lean_turn_rate(window=2)
+    assert lean.omega == pytest.approx(0.3) and math.isinf(lean.weave)
+
+
+@pytest.mark.parametrize('filter_name', FILTERS)
+def test_lean_yaw_rate_of_a_turning_rider_seen_from_behind(filter_name):
+    """The wheels' lean gives the turn rate tan(lean) g / v within a few frames of the turn."""
+    from collision_sim import turning_scene
+    scene = turning_scene((20.0, -2.5), 0.0, 4.0, 4.0, turn_start=2.5, turn_rate=0.4,
+                          duration=3.2, noise_px=1.0, seed=3)
+    tracker, out = run(scene, filter_name)
+    track = tracker.tracks[0]
+    omegas = [w for t, w, _ in track.lean_history]
+    times = [t for t, _, _ in track.lean_history]
+    before = [w for t, w in zip(times, omegas) if t < 2.45]
+    after = [w for t, w in zip(times, omegas) if t > 2.75]
+    assert abs(np.mean(before)) < 0.05
+    assert np.mean(after) == pytest.approx(0.4, abs=0.08)

@@ -8,8 +8,8 @@ from cyclist_state_ros.core.camera import tdcb_default_camera
 from cyclist_state_ros.core.cyclist_association import (PairingParams, associate, pair_wheels,
                                                         TrackLife, TrackLifeParams)
 from cyclist_state_ros.core.types import Ellipse, WHEEL_FRONT, WHEEL_REAR, WHEEL_UNKNOWN
-from cyclist_state_ros.core.wheel_geometry import (WheelGeometryParams, wheels_on_ground,
-                                                   wrap_angle)
+from cyclist_state_ros.core.wheel_geometry import (WheelGeometryParams, lean_from_tilt,
+                                                   wheels_on_ground, wrap_angle)
 
 CAM = tdcb_default_camera(1024, 512)
 # Exact prior (one diameter) so the size estimate has no prior error either.
@@ -160,3 +160,34 @@ def test_pairing_params_validate():
         PairingParams(wheelbase_min=1.5, wheelbase_max=1.0)
     with pytest.raises(ValueError, match='diameter'):
         WheelGeometryParams(wheel_diameter_min=0.8, wheel_diameter_max=0.6)
+
+
+def leaned_wheel(x, y, heading, lean, radius=0.35, camera=CAM):
+    """A wheel leaning by `lean` (+ to its left) about its ground contact, as a bicycle in a turn."""
+    up = np.array([-math.sin(heading) * math.sin(lean), math.cos(heading) * math.sin(lean),
+                   math.cos(lean)])
+    normal = np.array([-math.sin(heading) * math.cos(lean), math.cos(heading) * math.cos(lean),
+                       -math.sin(lean)])
+    return camera.project_circle(np.array([x, y, 0.0]) + radius * up, normal, radius)
+
+
+@pytest.mark.parametrize('x, y, heading', [(12.0, -2.0, 0.1), (25.0, 3.0, math.pi - 0.2),
+                                           (40.0, -3.5, 0.0), (8.0, 1.5, 3.0)])
+@pytest.mark.parametrize('lean', [-0.3, -0.1, 0.0, 0.15])
+def test_lean_is_read_from_the_tilt_of_a_wheel_seen_end_on(x, y, heading, lean):
+    w = wheels_on_ground([leaned_wheel(x, y, heading, lean)], CAM, EXACT)
+    est, sigma = lean_from_tilt(w.tilt, w.tilt_sigma, w.lean_basis, heading)
+    assert est[0] == pytest.approx(lean, abs=0.01)
+    assert sigma[0] < 0.15  # about 1 px over the semi-major (9 px at 40 m)
+    # The heading is known only to the track's accuracy: a few degrees move the lean little.
+    est_off, _ = lean_from_tilt(w.tilt, w.tilt_sigma, w.lean_basis, heading + 0.05)
+    assert est_off[0] == pytest.approx(lean, abs=0.03)
+
+
+def test_lean_of_a_wheel_seen_from_the_side_is_unknown():
+    """Seen from the side a leaning wheel only shortens: its tilt says (almost) nothing."""
+    side = wheels_on_ground([leaned_wheel(15.0, 0.0, math.pi / 2, 0.2)], CAM, EXACT)
+    end_on = wheels_on_ground([leaned_wheel(15.0, 0.0, 0.05, 0.2)], CAM, EXACT)
+    _, side_sigma = lean_from_tilt(side.tilt, side.tilt_sigma, side.lean_basis, math.pi / 2)
+    _, end_sigma = lean_from_tilt(end_on.tilt, end_on.tilt_sigma, end_on.lean_basis, 0.05)
+    assert side_sigma[0] > 10 * end_sigma[0]

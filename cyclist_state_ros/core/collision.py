@@ -16,8 +16,8 @@ import math
 import numpy as np
 
 from cyclist_state_ros.core.ego import EgoVehicle
-from cyclist_state_ros.core.tracking import (ConstantVelocityKalman, MotionSamples, Track,
-                                             ct_propagate)
+from cyclist_state_ros.core.tracking import (ConstantVelocityKalman, LeanTurn, MotionSamples,
+                                             Track, ct_propagate)
 from cyclist_state_ros.core.types import (CollisionWarning, LEVEL_CAUTION, LEVEL_CRITICAL,
                                           LEVEL_NONE, LEVEL_WARNING)
 
@@ -57,6 +57,15 @@ class CollisionParams:
     max_observed_turn_rate: float = 1.0  # clip of the observed turn rate, rad/s. 0-3.
     turn_window: int = 6              # recent track headings the turn rate is fitted to. 4-8.
     min_observed_turn_rate: float = 0.25  # slower heading changes are a weave, not a turn, rad/s.
+    # The yaw rate the bicycle's lean shows (seen head-on or from behind) as the observed turn
+    # rate, over the last lean_window frames (1-10); it and the heading's must exceed
+    # lean_weave_gate (0-10) times the rider's own weave, seen in up to lean_weave_window (4-30)
+    # frames before, at least lean_weave_frames (3-30) of them for a lean turn.
+    use_lean_turn_rate: bool = True
+    lean_window: int = 2
+    lean_weave_window: int = 20
+    lean_weave_frames: int = 10
+    lean_weave_gate: float = 2.0
     seed: int = 0                     # random seed of the hypotheses
 
     def __post_init__(self) -> None:
@@ -139,6 +148,44 @@ class Prediction:
     path: np.ndarray
 
 
+def observed_turn_rate(track: Track, params: CollisionParams) -> tuple[float, float, bool]:
+    """The turn rate the paths carry beyond the filter's own (rad/s), its std, and whether it
+    replaces the filter's turn state.
+
+    The lean's yaw rate (use_lean_turn_rate), where it stands out from the rider's weave (seen
+    over at least lean_weave_frames) and its noise, for any filter; a constant-velocity filter
+    (no turn state) otherwise gets the recent heading change (use_observed_turn_rate) when it is
+    as clear and the lean, where seen, shows it too. Either fades with turn_decay_s.
+    """
+    lean = (track.lean_turn_rate(params.lean_window, params.lean_weave_window)
+            if params.use_lean_turn_rate else LeanTurn())
+    gate = params.min_observed_turn_rate
+    if math.isfinite(lean.weave):
+        gate = max(gate, params.lean_weave_gate * lean.weave)
+
+    def clear(w: float, sigma: float) -> bool:
+        # An unclear or slow one (a rider's weave) is ignored: carrying it, or spreading the
+        # hypotheses by its noise, would turn a rider beside the car into it.
+        return (math.isfinite(sigma) and abs(w) >= params.turn_significance * sigma
+                and abs(w) >= gate)
+
+    def clipped(w: float) -> float:
+        return float(np.clip(w, -params.max_observed_turn_rate, params.max_observed_turn_rate))
+    cv = isinstance(track.filter, ConstantVelocityKalman)
+    if lean.weave_frames >= params.lean_weave_frames and clear(lean.omega, lean.sigma):
+        # The lean is the yaw rate now; the heading's slope lags a turn's start.
+        return clipped(lean.omega), lean.sigma, not cv
+    if cv and params.use_observed_turn_rate:
+        w_mean, w_sigma = track.turn_rate(params.turn_window)
+        # A heading change the lean does not show is over (a swing of the weave) or was never
+        # a turn (a new track's velocity settling).
+        lean_lower = (math.copysign(1.0, w_mean) * lean.omega
+                      < abs(w_mean) - params.turn_significance * math.hypot(lean.sigma, w_sigma))
+        if clear(w_mean, w_sigma) and not lean_lower:
+            return clipped(w_mean), w_sigma, False
+    return 0.0, 0.0, False
+
+
 def assess(track: Track, ego: EgoVehicle, ego_speed: float, ego_yaw_rate: float,
            params: CollisionParams, rng: np.random.Generator) -> Prediction:
     times = params.times
@@ -159,18 +206,11 @@ def assess(track: Track, ego: EgoVehicle, ego_speed: float, ego_yaw_rate: float,
     accel = (a_mean + params.maneuver_accel_mean
              + rng.normal(0.0, math.hypot(params.maneuver_accel_sigma, a_sigma), n + 1))
     mean = track.filter.mean_motion()
-    # A constant-velocity filter holds no turn: a clear recent heading change carries on (and
-    # fades with turn_decay_s), its uncertainty widening the spread.
-    w_mean, w_sigma = 0.0, 0.0
-    if params.use_observed_turn_rate and isinstance(track.filter, ConstantVelocityKalman):
-        w_mean, w_sigma = track.turn_rate(params.turn_window)
-        # An unclear or slow one (a rider's weave) is ignored: carrying it, or spreading the
-        # hypotheses by its noise, would turn a rider beside the car into it.
-        if (not math.isfinite(w_sigma) or abs(w_mean) < params.turn_significance * w_sigma
-                or abs(w_mean) < params.min_observed_turn_rate):
-            w_mean, w_sigma = 0.0, 0.0
-        w_mean = float(np.clip(w_mean, -params.max_observed_turn_rate,
-                               params.max_observed_turn_rate))
+    w_mean, w_sigma, replaces = observed_turn_rate(track, params)
+    if replaces:
+        # The lean shows the yaw rate now, which a filter's own turn state only follows.
+        mean.omega[:] = 0.0
+        samples.omega[:] = 0.0
     turn = w_mean + rng.normal(0.0, math.hypot(params.maneuver_turn_sigma, w_sigma), n + 1)
     accel[0], turn[0] = a_mean, w_mean
     # Row 0: the mean motion (the reported path); rows 1..n: the hypotheses.

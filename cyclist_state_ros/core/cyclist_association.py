@@ -85,6 +85,11 @@ class CyclistMeasurement:
     # heading; modulo pi as heading is); NaN, inf for a single wheel.
     vector_heading: float = math.nan
     vector_sigma: float = math.inf
+    # Per wheel the major axis' tilt, its std and the basis that turns it into the bicycle's lean
+    # for a given heading (wheel_geometry.lean_from_tilt).
+    wheel_tilt: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    wheel_tilt_sigma: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    wheel_lean_basis: np.ndarray = field(default_factory=lambda: np.zeros((0, 3, 2)))
 
     @property
     def n_wheels(self) -> int:
@@ -108,6 +113,8 @@ def _measurement(wheels: WheelsOnGround, idx: list[int], labels: np.ndarray,
                   wheel_cos_elevation=wheels.cos_elevation[idx].copy(),
                   wheel_delta=wheels.delta[idx].copy(),
                   wheel_delta_sigma=wheels.delta_sigma[idx].copy(),
+                  wheel_tilt=wheels.tilt[idx].copy(), wheel_tilt_sigma=wheels.tilt_sigma[idx].copy(),
+                  wheel_lean_basis=wheels.lean_basis[idx].copy(),
                   candidates=wheels.heading_candidates(idx[0]),
                   candidate_sigma=float(wheels.delta_sigma[idx[0]]), wheel_indices=tuple(idx))
     if len(idx) == 1:

@@ -24,9 +24,11 @@ from cyclist_state_ros.core.cyclist_association import (CONFIRMED, CyclistMeasur
 from cyclist_state_ros.core.types import (CyclistState, Ellipse, WHEEL_FRONT, WHEEL_REAR,
                                           WHEEL_UNKNOWN)
 from cyclist_state_ros.core.wheel_geometry import (WheelGeometryParams, heading_candidates,
-                                                   wheels_on_ground, wrap_angle)
+                                                   lean_from_tilt, wheels_on_ground, wrap_angle)
 
 FILTERS = ('kalman', 'kalman_ct', 'particle')
+GRAVITY = 9.81  # m/s^2
+LEAN_HISTORY = 60  # frames of lean yaw rates a track keeps
 
 
 @dataclass(frozen=True)
@@ -775,6 +777,18 @@ def make_filter(meas: CyclistMeasurement, params: FilterParams,
 
 
 @dataclass(frozen=True)
+class LeanTurn:
+    """A track's yaw rate from the bicycle's lean (rad/s; std inf without a lean this frame) and
+    the rider's weave: the spread of the lean yaw rates in the frames before the current run of
+    leans to one side, beyond their noise (inf when fewer than 3), and how many frames that is."""
+
+    omega: float = 0.0
+    sigma: float = math.inf
+    weave: float = math.inf
+    weave_frames: int = 0
+
+
+@dataclass(frozen=True)
 class TrackerParams:
     """Everything the multi-cyclist tracker is configured with."""
 
@@ -801,6 +815,10 @@ class Track:
     heading_history: deque = field(default_factory=lambda: deque(maxlen=8))
     ego_yaw: float = 0.0  # the ego's accumulated yaw since the track began, rad
     updates: int = 1
+    # (time, yaw rate, its std) from the wheels' lean after each update where the lean is seen
+    # (a rider seen nearly head-on or from behind): a steady turn leans the bicycle by
+    # tan(lean) = v omega / g at once, long before the heading has changed.
+    lean_history: deque = field(default_factory=lambda: deque(maxlen=LEAN_HISTORY))
 
     @property
     def confirmed(self) -> bool:
@@ -814,6 +832,48 @@ class Track:
         self.speed_history.append((time, math.hypot(mean[2], mean[3])))
         heading = self.filter.responsive_heading()
         self.heading_history.append((time, heading + self.ego_yaw))
+
+    def record_lean(self, time: float, meas: CyclistMeasurement, min_speed: float) -> None:
+        if self.updates <= 6 or not len(meas.wheel_tilt):
+            return  # the heading the lean is read against is still converging
+        mean, _ = self.filter.mean_cov()
+        speed = math.hypot(mean[2], mean[3])
+        if speed < min_speed:
+            return
+        lean, sigma = lean_from_tilt(meas.wheel_tilt, meas.wheel_tilt_sigma, meas.wheel_lean_basis,
+                                     self.filter.heading())
+        ok = np.isfinite(lean) & np.isfinite(sigma)
+        if not ok.any():
+            return
+        w = 1.0 / sigma[ok] ** 2
+        phi = float(w @ lean[ok] / w.sum())
+        phi_sigma = 1.0 / math.sqrt(float(w.sum()))
+        omega = GRAVITY * math.tan(phi) / speed
+        omega_sigma = GRAVITY * phi_sigma / (math.cos(phi) ** 2 * speed)
+        self.lean_history.append((time, omega, omega_sigma))
+
+    def lean_turn_rate(self, window: int = 2, weave_window: int = 20) -> LeanTurn:
+        """The yaw rate the last `window` leans say and the rider's own weave before it."""
+        if (len(self.lean_history) < window
+                or self.lean_history[-1][0] < self.life.last_update_time - 1e-9):
+            return LeanTurn()
+        hist = np.array(self.lean_history)
+        omegas, sigmas = hist[:, 1], hist[:, 2]
+        w = 1.0 / sigmas[-window:] ** 2
+        omega = float(w @ omegas[-window:] / w.sum())
+        sigma = 1.0 / math.sqrt(float(w.sum()))
+        # A turn is a run of leans to one side: its own yaw rates are not the weave. A weave's
+        # run is the current half swing, with the swings the other way before it.
+        along = (np.sign(omegas) == math.copysign(1.0, omega)) & (np.abs(omegas) > sigmas)
+        start = len(omegas) - window
+        while start > 0 and along[start - 1]:
+            start -= 1
+        first = max(start - weave_window, 0)
+        before, noise = omegas[first:start], sigmas[first:start]
+        if len(before) < 3:
+            return LeanTurn(omega, sigma)
+        weave = math.sqrt(max(float(np.var(before) - np.mean(noise ** 2)), 0.0))
+        return LeanTurn(omega, sigma, weave, len(before))
 
     def acceleration(self, window: int = 8, min_span_s: float = 0.3) -> tuple[float, float]:
         """Least-squares slope of the last `window` speeds and its std (0, inf when too few)."""
@@ -920,6 +980,8 @@ class CyclistTracker:
             self.tracks[r].life.record(True, time)
             self.tracks[r].n_wheels = measurements[c].n_wheels
             self.tracks[r].record_speed(time)
+            self.tracks[r].record_lean(time, measurements[c],
+                                       self.params.filter.min_speed_for_heading)
         for r in lost:
             self.tracks[r].life.record(False, time)
         self.tracks = [t for t in self.tracks if not t.life.dead(time)]

@@ -97,6 +97,9 @@ class WheelsOnGround:
     delta_sigma: np.ndarray
     semi_major_px: np.ndarray
     range_m: np.ndarray
+    tilt: np.ndarray
+    tilt_sigma: np.ndarray
+    lean_basis: np.ndarray
     reason: list[str]
 
     def __len__(self) -> int:
@@ -105,6 +108,30 @@ class WheelsOnGround:
     def heading_candidates(self, i: int) -> np.ndarray:
         """The four headings compatible with wheel i's axis ratio (rad, wrapped to (-pi, pi])."""
         return heading_candidates(self.bearing[i], self.delta[i])
+
+
+def lean_from_tilt(tilt: np.ndarray, tilt_sigma: np.ndarray, lean_basis: np.ndarray,
+                   heading: float, max_lean: float = 0.6) -> tuple[np.ndarray, np.ndarray]:
+    """Bicycle lean (rad, + to its left) of wheels whose major axes tilt by `tilt` (wheels_on_ground's
+    tilt, tilt_sigma, lean_basis rows), for a frame heading `heading`; and its std (inf where the
+    tilt says nothing of the lean: a wheel seen from the side, where leaning only shortens it)."""
+    tilt, tilt_sigma = np.asarray(tilt, float), np.asarray(tilt_sigma, float)
+    k = np.asarray(lean_basis, float).reshape(-1, 3, 2)
+    a = -math.sin(heading) * k[:, 0] + math.cos(heading) * k[:, 1]  # n x d at zero lean
+    b = k[:, 2]
+    # The major axis, cos(phi) a + sin(phi) b, is parallel to (cos tilt, sin tilt): solve tan(phi).
+    ct, st = np.cos(tilt), np.sin(tilt)
+    num = st * a[:, 0] - ct * a[:, 1]
+    den = ct * b[:, 1] - st * b[:, 0]
+    lean = np.arctan(num / np.where(np.abs(den) < 1e-12, 1e-12, den))
+    c, s = np.cos(lean), np.sin(lean)
+    u = c[:, None] * a + s[:, None] * b
+    du = -s[:, None] * a + c[:, None] * b
+    # d(tilt)/d(lean) of the predicted axis direction u(lean).
+    slope = (u[:, 0] * du[:, 1] - u[:, 1] * du[:, 0]) / np.maximum(np.sum(u * u, 1), 1e-12)
+    sigma = tilt_sigma / np.maximum(np.abs(slope), 1e-9)
+    bad = ~np.isfinite(lean) | (np.abs(lean) > max_lean)
+    return np.where(bad, np.nan, lean), np.where(bad, np.inf, sigma)
 
 
 def heading_candidates(bearing: float, delta: float) -> np.ndarray:
@@ -212,7 +239,7 @@ def wheels_on_ground(ellipses: list[Ellipse], camera: CameraModel,
     j1[:, 1, 2] = -camera.fy * yn / dz
     j2 = np.stack([np.einsum('nij,nj->ni', j1, m), np.einsum('nij,nj->ni', j1, m2)], axis=-1)
     q_plane = np.swapaxes(j2, 1, 2) @ _quadratic_forms(safe) @ j2
-    evals = np.linalg.eigvalsh(q_plane)  # ascending: the smallest belongs to the major axis
+    evals, evecs = np.linalg.eigh(q_plane)  # ascending: the smallest belongs to the major axis
     evals = np.maximum(evals, 1e-300)
     s_major = 1.0 / np.sqrt(evals[:, 0])
     s_minor = 1.0 / np.sqrt(evals[:, 1])
@@ -261,6 +288,22 @@ def wheels_on_ground(ellipses: list[Ellipse], camera: CameraModel,
     delta = 0.5 * (delta_lo + delta_hi)
     delta_sigma = np.maximum(0.5 * (delta_hi - delta_lo), 1e-3)
     bearing = np.arctan2(rel[:, 1], rel[:, 0])
+    # Lean cue: the major axis' tilt from the vertical m toward m2 (folded into (-pi/2, pi/2]).
+    # An ellipse's orientation is known to about sigma / (a - b) (sigma / a when thin, as the
+    # evaluation's noise model): nothing for a near-circle.
+    major_dir = evecs[:, :, 0]
+    tilt = np.arctan(major_dir[:, 1] / np.where(np.abs(major_dir[:, 0]) < 1e-12, 1e-12,
+                                                major_dir[:, 0]))
+    tilt_sigma = np.minimum(sigma_px / np.maximum(safe[:, 2] - safe[:, 3], 1e-6), math.pi)
+    # A circle of normal n seen along d keeps its full-length diameter along n x d. With heading
+    # psi and lean phi (+ left), n = cos(phi) (-sin psi, cos psi, 0) - sin(phi) z: the crosses of
+    # x, y and -z with d, in the (m, m2) plane, give the tilt of any heading and lean.
+    m_base, m2_base = m @ r_opt.T, m2 @ r_opt.T
+    lean_basis = np.stack([np.stack([np.einsum('ni,ni->n', _cross(np.broadcast_to(axis, d_base.shape),
+                                                                   d_base), b)
+                                     for b in (m_base, m2_base)], -1)
+                           for axis in (np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0]),
+                                        np.array([0.0, 0.0, -1.0]))], 1)
 
     nan2 = np.full(2, np.nan)
     for arr in (xy, g0, size_xy):
@@ -271,4 +314,5 @@ def wheels_on_ground(ellipses: list[Ellipse], camera: CameraModel,
                           size_xy=size_xy, size_cov=size_cov, axis_ratio=ratio,
                           ratio_sigma=ratio_sigma, bearing=bearing,
                           cos_elevation=cos_elev, delta=delta, delta_sigma=delta_sigma,
-                          semi_major_px=safe[:, 2], range_m=range_m, reason=reason)
+                          semi_major_px=safe[:, 2], range_m=range_m, tilt=tilt,
+                          tilt_sigma=tilt_sigma, lean_basis=lean_basis, reason=reason)
