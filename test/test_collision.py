@@ -367,3 +367,17 @@ def test_a_heading_change_the_lean_does_not_show_is_not_carried():
     for k in range(6, 8):
         track.lean_history.append((0.1 * k, 0.5, 0.05))
     assert observed_turn_rate(track, params)[0] == pytest.approx(0.5)
+
+
+@pytest.mark.parametrize('min_lead', [1.0, 1.5])
+def test_lead_counts_per_role_count_each_cyclist_once(min_lead):
+    from cyclist_state_ros.core.collision_metrics import SequenceResult, summarize
+    results = [SequenceResult(name='turn_across_1', scenario='turn_across', collides=True,
+                              lead_times={'a': 1.2}, roles={'a': 'turn_across'}),
+               SequenceResult(name='multi_1', scenario='multi', collides=True,
+                              lead_times={'b': 1.7, 'c': None},
+                              roles={'b': 'turn_across', 'c': 'crossing_collision'})]
+    role = summarize(results, min_lead_s=min_lead)['per_collision_role']['turn_across']
+    assert role['collisions'] == 2 and role['warned'] == 2
+    assert role['warned_1.5s'] == 1
+    assert role[f'warned_{min_lead:g}s'] == (2 if min_lead == 1.0 else 1)

@@ -272,14 +272,16 @@ def summarize(results: list[SequenceResult], min_lead_s: float = 1.0) -> dict:
     per_role: dict[str, dict] = {}
     for r in results:
         for tid, lt in r.lead_times.items():
+            # One counter per distinct lead (min_lead_s may itself be 1.5 s).
+            leads = {f'warned_{lead:g}s': lead for lead in (min_lead_s, 1.5)}
             s = per_role.setdefault(r.roles.get(tid, r.scenario),
-                                    {'collisions': 0, 'warned': 0, f'warned_{min_lead_s:g}s': 0,
-                                     'warned_1.5s': 0, 'lead_times_s': []})
+                                    {'collisions': 0, 'warned': 0, **dict.fromkeys(leads, 0),
+                                     'lead_times_s': []})
             s['collisions'] += 1
             if lt is not None:
                 s['warned'] += 1
-                s[f'warned_{min_lead_s:g}s'] += int(lt >= min_lead_s)
-                s['warned_1.5s'] += int(lt >= 1.5)
+                for key, lead in leads.items():
+                    s[key] += int(lt >= lead)
                 s['lead_times_s'].append(round(lt, 2))
     for s in per_role.values():
         s['lead_time_median_s'] = _median(s['lead_times_s'])
