@@ -67,10 +67,14 @@ def _die_with_parent() -> None:
 
 def spin_in_background(executor, stop: threading.Event) -> threading.Thread:
     """Spin an executor on a daemon thread until stop is set."""
+    from rclpy.executors import ExternalShutdownException
+
     def spin() -> None:
         while not stop.is_set():
             try:
                 executor.spin_once(timeout_sec=0.05)
+            except ExternalShutdownException:
+                return  # Ctrl-C shut rclpy down: the main thread sees it and reports it
             except Exception:  # noqa: BLE001  shutdown races end the loop
                 if stop.is_set():
                     return

@@ -165,6 +165,8 @@ class GraphRun:
             if player is None:
                 print('graph ready; running on live topics (Ctrl-C to stop)', flush=True)
                 while not self._report_dead(graph):
+                    if not rclpy.ok():
+                        raise ExternalShutdownException()  # Ctrl-C, as after play below
                     time.sleep(0.2)
                 return 1
             print(f'graph ready; playing {self.options.bag} at rate {self.options.rate}',
@@ -179,6 +181,10 @@ class GraphRun:
                 self.last_image_stamp_ns = max(self.last_image_stamp_ns, stamp_ns)
 
             player.play(should_stop=should_stop, on_progress=on_progress)
+            if not rclpy.ok():
+                # Ctrl-C reached rclpy's handler (which shut the context down) but the
+                # KeyboardInterrupt did not reach this thread: the same interruption.
+                raise ExternalShutdownException()
             if dead:
                 self._print_dead(dead)
                 return 1
