@@ -381,3 +381,13 @@ def test_lead_counts_per_role_count_each_cyclist_once(min_lead):
     assert role['collisions'] == 2 and role['warned'] == 2
     assert role['warned_1.5s'] == 1
     assert role[f'warned_{min_lead:g}s'] == (2 if min_lead == 1.0 else 1)
+
+
+def test_lean_parameters_that_could_never_call_a_lean_turn_are_refused():
+    """lean_weave_frames counts frames within lean_weave_window: more than it can hold would
+    silently switch the lean turn off; a lean_window of 0 would average the whole history."""
+    with pytest.raises(ValueError, match='lean_weave_frames'):
+        CollisionParams(lean_weave_window=8, lean_weave_frames=10)
+    with pytest.raises(ValueError, match='lean_window'):
+        CollisionParams(lean_window=0)
+    CollisionParams(lean_weave_window=10, lean_weave_frames=10)

@@ -425,3 +425,31 @@ def test_lean_yaw_rate_of_a_turning_rider_seen_from_behind(filter_name):
     after = [w for t, w in zip(times, omegas) if t > 2.75]
     assert abs(np.mean(before)) < 0.05
     assert np.mean(after) == pytest.approx(0.4, abs=0.08)
+
+
+def test_lean_of_a_stopped_rider_is_not_a_yaw_rate():
+    """min_speed_for_heading may be 0: a rider at standstill has no lean yaw rate (g tan / v),
+    rather than a division by zero."""
+    from cyclist_state_ros.core.cyclist_association import (PairingParams, TrackLife,
+                                                            TrackLifeParams, pair_wheels)
+    from cyclist_state_ros.core.tracking import Track
+    from cyclist_state_ros.core.wheel_geometry import wheels_on_ground
+    from collision_sim import wheel_ellipse
+    cam = straight_scene((20.0, -2.5), 0.0, 4.0, 4.0, duration=0.1).camera
+    ellipses = [wheel_ellipse(cam, np.array([x, -2.5]), 0.0, 0.33, lean=0.2)
+                for x in (20.5, 19.5)]
+    wheels = wheels_on_ground(ellipses, cam)
+    meas = pair_wheels(wheels, np.array([1, 2]), None, PairingParams())[0]
+    assert len(meas.wheel_tilt) == 2
+
+    class Stopped:
+        def mean_cov(self):
+            return np.zeros(4), np.eye(4)
+
+        def heading(self):
+            return 0.0
+
+    track = Track(id='cyclist_1', filter=Stopped(), life=TrackLife(TrackLifeParams()),
+                  updates=10)
+    track.record_lean(1.0, meas, min_speed=0.0)
+    assert len(track.lean_history) == 0

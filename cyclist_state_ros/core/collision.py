@@ -76,6 +76,12 @@ class CollisionParams:
                 raise ValueError(f'{name} must be in [0, 1], got {getattr(self, name)}')
         if self.n_samples < 1 or self.raise_frames < 1:
             raise ValueError('n_samples and raise_frames must be >= 1')
+        if self.lean_window < 1:
+            raise ValueError(f'lean_window must be >= 1, got {self.lean_window}')
+        if self.lean_weave_frames > self.lean_weave_window:
+            # The weave is counted within lean_weave_window: no lean turn could ever be called.
+            raise ValueError(f'need lean_weave_frames <= lean_weave_window, got '
+                             f'{self.lean_weave_frames}, {self.lean_weave_window}')
 
     @property
     def times(self) -> np.ndarray:

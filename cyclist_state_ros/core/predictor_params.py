@@ -137,13 +137,13 @@ PARAMETERS: list[ParamSpec] = [
     _p('collision', 'min_observed_turn_rate', 0.0, 2.0,
        'slower observed heading changes are a weave, not a turn (rad/s)'),
     _p('collision', 'use_lean_turn_rate', None, None,
-       "constant-velocity filter: the yaw rate the bicycle's lean shows is the observed turn "
-       'rate when it stands out from the rider\'s weave'),
+       "any filter: the yaw rate the bicycle's lean shows is the observed turn rate (a "
+       "turning filter's own in its place) when it stands out from the rider's weave"),
     _p('collision', 'lean_window', 1, 10, 'recent lean yaw rates averaged'),
     _p('collision', 'lean_weave_window', 4, 30,
        "frames before them that measure the rider's own weave"),
     _p('collision', 'lean_weave_frames', 3, 30,
-       'of those, at least this many before a lean turn is called'),
+       'of those, at least this many before a lean turn is called (<= lean_weave_window)'),
     _p('collision', 'lean_weave_gate', 0.0, 10.0,
        'an observed turn rate must exceed this many times the weave'),
     _p('collision', 'seed', 0, 2 ** 31 - 1, 'random seed of the motion hypotheses'),

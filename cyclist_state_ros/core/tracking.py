@@ -838,8 +838,8 @@ class Track:
             return  # the heading the lean is read against is still converging
         mean, _ = self.filter.mean_cov()
         speed = math.hypot(mean[2], mean[3])
-        if speed < min_speed:
-            return
+        if speed < min_speed or speed <= 0.0:
+            return  # min_speed_for_heading may be 0: a standstill has no lean yaw rate
         lean, sigma = lean_from_tilt(meas.wheel_tilt, meas.wheel_tilt_sigma, meas.wheel_lean_basis,
                                      self.filter.heading())
         ok = np.isfinite(lean) & np.isfinite(sigma)

@@ -112,9 +112,11 @@ class WheelsOnGround:
 
 def lean_from_tilt(tilt: np.ndarray, tilt_sigma: np.ndarray, lean_basis: np.ndarray,
                    heading: float, max_lean: float = 0.6) -> tuple[np.ndarray, np.ndarray]:
-    """Bicycle lean (rad, + to its left) of wheels whose major axes tilt by `tilt` (wheels_on_ground's
-    tilt, tilt_sigma, lean_basis rows), for a frame heading `heading`; and its std (inf where the
-    tilt says nothing of the lean: a wheel seen from the side, where leaning only shortens it)."""
+    """Bicycle lean (rad, + to its left) of wheels whose major axes tilt by `tilt`
+    (wheels_on_ground's tilt, tilt_sigma, lean_basis rows), for a frame heading `heading` (the
+    direction of motion: the lean's sign flips with it); and its std (large where
+    the tilt says little of the lean: a wheel seen from the side, where leaning only shortens it;
+    NaN and inf where no lean within max_lean fits the tilt)."""
     tilt, tilt_sigma = np.asarray(tilt, float), np.asarray(tilt_sigma, float)
     k = np.asarray(lean_basis, float).reshape(-1, 3, 2)
     a = -math.sin(heading) * k[:, 0] + math.cos(heading) * k[:, 1]  # n x d at zero lean
@@ -299,11 +301,11 @@ def wheels_on_ground(ellipses: list[Ellipse], camera: CameraModel,
     # psi and lean phi (+ left), n = cos(phi) (-sin psi, cos psi, 0) - sin(phi) z: the crosses of
     # x, y and -z with d, in the (m, m2) plane, give the tilt of any heading and lean.
     m_base, m2_base = m @ r_opt.T, m2 @ r_opt.T
-    lean_basis = np.stack([np.stack([np.einsum('ni,ni->n', _cross(np.broadcast_to(axis, d_base.shape),
-                                                                   d_base), b)
-                                     for b in (m_base, m2_base)], -1)
-                           for axis in (np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0]),
-                                        np.array([0.0, 0.0, -1.0]))], 1)
+    crosses = [_cross(np.broadcast_to(axis, d_base.shape), d_base)
+               for axis in (np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0]),
+                            np.array([0.0, 0.0, -1.0]))]
+    lean_basis = np.stack([np.stack([np.einsum('ni,ni->n', c, b) for b in (m_base, m2_base)], -1)
+                           for c in crosses], 1)
 
     nan2 = np.full(2, np.nan)
     for arr in (xy, g0, size_xy):
