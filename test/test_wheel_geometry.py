@@ -163,12 +163,9 @@ def test_pairing_params_validate():
 
 
 def leaned_wheel(x, y, heading, lean, radius=0.35, camera=CAM):
-    """A wheel leaning by `lean` (+ to its left) about its ground contact, as a bicycle in a turn."""
-    up = np.array([-math.sin(heading) * math.sin(lean), math.cos(heading) * math.sin(lean),
-                   math.cos(lean)])
-    normal = np.array([-math.sin(heading) * math.cos(lean), math.cos(heading) * math.cos(lean),
-                       -math.sin(lean)])
-    return camera.project_circle(np.array([x, y, 0.0]) + radius * up, normal, radius)
+    """A wheel leaning by `lean` (+ to its left) about its ground contact, as in a turn."""
+    from collision_sim import wheel_ellipse
+    return wheel_ellipse(camera, np.array([x, y]), heading, radius, lean)
 
 
 @pytest.mark.parametrize('x, y, heading', [(12.0, -2.0, 0.1), (25.0, 3.0, math.pi - 0.2),
@@ -182,6 +179,10 @@ def test_lean_is_read_from_the_tilt_of_a_wheel_seen_end_on(x, y, heading, lean):
     # The heading is known only to the track's accuracy: a few degrees move the lean little.
     est_off, _ = lean_from_tilt(w.tilt, w.tilt_sigma, w.lean_basis, heading + 0.05)
     assert est_off[0] == pytest.approx(lean, abs=0.03)
+    # Read against the reversed heading (a track whose motion points the wrong way) the same
+    # tilt is the opposite lean: the heading must be the direction of motion, not its axis.
+    est_rev, _ = lean_from_tilt(w.tilt, w.tilt_sigma, w.lean_basis, heading + math.pi)
+    assert est_rev[0] == pytest.approx(-lean, abs=0.01)
 
 
 def test_lean_of_a_wheel_seen_from_the_side_is_unknown():
