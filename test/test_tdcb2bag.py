@@ -107,7 +107,8 @@ def test_missing_and_malformed_files_are_named(shared_data, tmp_path):
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGKILL])
 def test_interrupted_conversion_leaves_a_readable_bag(shared_data, tmp_path, sig):
     root = tmp_path / 'tdcb'
-    make_real_root(shared_data, root, n_frames=40)
+    n_frames = 80
+    make_real_root(shared_data, root, n_frames=n_frames)
     out = tmp_path / 'bag'
     proc = subprocess.Popen(CLI + ['tdcb2bag', '--root', str(root), '--split', 'test',
                                    '--sequence', SEQ, '--out', str(out)],
@@ -117,13 +118,17 @@ def test_interrupted_conversion_leaves_a_readable_bag(shared_data, tmp_path, sig
         files = list(out.glob('*.mcap')) if out.exists() else []
         if files and files[0].stat().st_size > 8_000_000:  # a couple of full frames written
             break
-        time.sleep(0.05)
+        time.sleep(0.02)
+    # Freeze the converter where it is, so the signal lands mid-sequence however fast it runs
+    # (it converts tens of frames a second; a poll's delay once let it finish first).
+    proc.send_signal(signal.SIGSTOP)
     assert proc.poll() is None, 'conversion finished before it could be interrupted'
     proc.send_signal(sig)
+    proc.send_signal(signal.SIGCONT)
     proc.communicate(timeout=60)
     reader = BagReader(out)
     counts = reader.count()
-    assert 1 <= counts['/camera/image_raw'] < 40
+    assert 1 <= counts['/camera/image_raw'] < n_frames
     if sig == signal.SIGINT:
         assert proc.returncode == 130 and not reader.truncated
         assert (out / 'metadata.yaml').is_file()
