@@ -122,5 +122,7 @@ def test_killed_node_rejoins_and_output_resumes(tmp_path):
         assert publish_until(lambda: len(ellipses) > before, 30)
         resumed_after = ellipses[before] - rejoined
         print(f'ellipse output resumed {resumed_after:.2f} s after the restarted node matched')
-        assert resumed_after < 1.0
+        # Prompt, not a timeout of some later retry: typically 0.1-0.2 s, 1.1 s seen on a loaded
+        # machine (how fast is the benchmark's business; this is about whether).
+        assert resumed_after < 5.0
         assert graph.nodes['wheel_detector'].alive
