@@ -391,3 +391,14 @@ def test_lean_parameters_that_could_never_call_a_lean_turn_are_refused():
     with pytest.raises(ValueError, match='lean_window'):
         CollisionParams(lean_window=0)
     CollisionParams(lean_weave_window=10, lean_weave_frames=10)
+
+
+def test_evaluate_collision_table_names_each_recall_once(capsys):
+    """--min-lead 1.5 is also the fixed 1.5 s column: one row, one count per cyclist."""
+    pytest.importorskip('cyclist_state_ros.data.synth.scenarios')
+    from cyclist_state_ros.cli import main
+    assert main(['evaluate', 'collision', '--synth', '1', '--seed', '3', '--scenario',
+                 'crossing_collision', '--filter', 'kalman', '--min-lead', '1.5']) == 0
+    out = capsys.readouterr().out
+    assert out.count('recall_at_1.5s_lead') == 1
+    assert 'warned 1/1, 1 with >= 1.5 s lead' in out

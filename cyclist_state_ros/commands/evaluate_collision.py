@@ -131,7 +131,9 @@ def run(args: argparse.Namespace) -> int:
         meta.update(bags=str(args.bags))
     out = {**out, 'run': meta}
 
-    keys = ['sequences', 'recall', f'recall_at_{args.min_lead:g}s_lead', 'recall_at_1.5s_lead',
+    # dict.fromkeys: --min-lead 1.5 names the same recall twice.
+    keys = [*dict.fromkeys(['sequences', 'recall', f'recall_at_{args.min_lead:g}s_lead',
+                            'recall_at_1.5s_lead']),
             'lead_time_median_s', 'lead_time_min_s', 'false_alarm_rate',
             'cyclist_false_alarm_rate', 'position_error_0s_median_m',
             'position_error_1s_median_m', 'position_error_2s_median_m',
