@@ -57,9 +57,11 @@ def test_single_frame_spike_never_shows():
     assert max(levels) == LEVEL_NONE
 
 
-def run_scene(scene, filter_name='kalman'):
+def run_scene(scene, filter_name='kalman', **collision_overrides):
+    import dataclasses
     params = load_predictor_params()
     tracker_params, collision_params = params.with_filter(filter_name)
+    collision_params = dataclasses.replace(collision_params, **collision_overrides)
     tracker = CyclistTracker(tracker_params)
     predictor = CollisionPredictor(scene.ego, collision_params)
     levels = []
@@ -303,17 +305,8 @@ def test_range_buckets_split_newborn_from_settled_tracks():
 
 
 def _first_warning(scene, filter_name, **collision_overrides):
-    import dataclasses
-    tracker_params, collision_params = load_predictor_params().with_filter(filter_name)
-    collision_params = dataclasses.replace(collision_params, **collision_overrides)
-    tracker = CyclistTracker(tracker_params)
-    predictor = CollisionPredictor(scene.ego, collision_params)
-    for f in scene.frames:
-        step = tracker.step(f.time, f.frame, scene.camera, scene.ego_speed, scene.ego_yaw_rate)
-        warnings = predictor.warnings(f.time, step.tracks, scene.ego_speed, scene.ego_yaw_rate)
-        if any(w.level >= LEVEL_WARNING for w in warnings):
-            return f.time
-    return None
+    return next((t for t, level, _ in run_scene(scene, filter_name, **collision_overrides)
+                 if level >= LEVEL_WARNING), None)
 
 
 @pytest.mark.parametrize('filter_name', ['kalman', 'particle'])

@@ -29,6 +29,9 @@ from cyclist_state_ros.core.wheel_geometry import (WheelGeometryParams, heading_
 FILTERS = ('kalman', 'kalman_ct', 'particle')
 GRAVITY = 9.81  # m/s^2
 LEAN_HISTORY = 60  # frames of lean yaw rates a track keeps
+# Updates after which a new track's velocity has left its prior: its speed changes and heading
+# (and the lean read against it) mean something.
+SETTLED_UPDATES = 6
 
 
 @dataclass(frozen=True)
@@ -826,7 +829,7 @@ class Track:
 
     def record_speed(self, time: float) -> None:
         self.updates += 1
-        if self.updates <= 6:
+        if self.updates <= SETTLED_UPDATES:
             return  # a new track's speed is still converging from its prior, not accelerating
         mean, _ = self.filter.mean_cov()
         self.speed_history.append((time, math.hypot(mean[2], mean[3])))
@@ -834,7 +837,7 @@ class Track:
         self.heading_history.append((time, heading + self.ego_yaw))
 
     def record_lean(self, time: float, meas: CyclistMeasurement, min_speed: float) -> None:
-        if self.updates <= 6 or not len(meas.wheel_tilt):
+        if self.updates <= SETTLED_UPDATES or not len(meas.wheel_tilt):
             return  # the heading the lean is read against is still converging
         mean, _ = self.filter.mean_cov()
         speed = math.hypot(mean[2], mean[3])
