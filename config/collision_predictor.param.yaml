@@ -25,6 +25,8 @@
       size_error_frames: 10.0        # frames the diameter prior's error is correlated over (variance factor) [1, 100]
       max_range: 60.0                # wheels farther than this are rejected (m) [5, 200]
       min_semi_major_px: 3.0         # smallest usable semi-major axis (px) [1, 50]
+      tyre_width: 0.045              # tyre (tread) width, mean: the outline's share of an edge-on wheel's axis ratio (m) [0, 0.15]
+      tyre_width_sigma: 0.01         # std of the tyre width prior (m) [0, 0.05]
     pairing:
       wheelbase_min: 0.85            # plausible wheelbase on the ground, lower end (m) [0.5, 2]
       wheelbase_max: 1.25            # plausible wheelbase on the ground, upper end (m) [0.5, 2]

@@ -2,7 +2,8 @@
 
 The product's scenario generator is the renderer (cyclist_state_ros.data.synth); this one exists so
 the geometry, tracking and collision tests do not depend on it: a straight-line cyclist, an ego at
-constant speed and yaw rate, wheels projected with CameraModel.project_circle.
+constant speed and yaw rate, wheels projected with CameraModel.project_tyre (the tyre's outline
+over a TREAD_WIDTH tread, the predictor's default tyre width).
 """
 from __future__ import annotations
 
@@ -15,6 +16,9 @@ from cyclist_state_ros.core.camera import CameraModel, tdcb_default_camera
 from cyclist_state_ros.core.ego import EgoVehicle
 from cyclist_state_ros.core.tracking import FrameInput
 from cyclist_state_ros.core.types import Ellipse, WHEEL_FRONT, WHEEL_REAR
+from cyclist_state_ros.core.wheel_geometry import WheelGeometryParams
+
+TREAD_WIDTH = WheelGeometryParams().tyre_width
 
 
 @dataclass
@@ -42,7 +46,8 @@ def wheel_ellipse(camera: CameraModel, xy: np.ndarray, heading: float, radius: f
     sl, cl = math.sin(lean), math.cos(lean)
     up = np.array([-math.sin(heading) * sl, math.cos(heading) * sl, cl])
     normal = np.array([-math.sin(heading) * cl, math.cos(heading) * cl, -sl])
-    return camera.project_circle(np.array([xy[0], xy[1], 0.0]) + radius * up, normal, radius)
+    return camera.project_tyre(np.array([xy[0], xy[1], 0.0]) + radius * up, normal, radius,
+                               TREAD_WIDTH)
 
 
 def straight_scene(start_xy: tuple[float, float], heading: float, speed: float, ego_speed: float,

@@ -46,12 +46,17 @@ def test_tyre_alone_edges_lie_on_the_ground_truth_ellipse(x, y, heading, steer, 
         tyre = next(p for p in prims if p.part == TYRE and p.wheel_key == wheel.key)
         image = np.full((CAM.height, CAM.width, 3), 180, np.uint8)
         rasterize(image, project_primitive(CAM, tyre))
-        outer = CAM.project_circle(wheel.center, wheel.normal, wheel.radius)
-        inner = CAM.project_circle(wheel.center, wheel.normal, wheel.radius - bike.tyre_height)
+        # The tyre is its ring swept over the tread width: the outline is the ground truth,
+        # the hole's edges lie on the inner circle at either end of the sweep.
+        assert wheel.tread_width == bike.tyre_height
+        outer = CAM.project_tyre(wheel.center, wheel.normal, wheel.radius, wheel.tread_width)
+        half = 0.5 * wheel.tread_width * wheel.normal
+        inner = [CAM.project_circle(wheel.center + k * half, wheel.normal,
+                                    wheel.radius - bike.tyre_height) for k in (-1, 1)]
         pts = _edge_points(image)
         assert len(pts) > 20
         d_outer = _nearest(pts, ellipse_points(outer, 3000))
-        d_inner = _nearest(pts, ellipse_points(inner, 3000))
+        d_inner = np.minimum(*(_nearest(pts, ellipse_points(e, 3000)) for e in inner))
         # Every edge pixel belongs to the outer or the inner contour of the tyre ring ...
         assert np.mean(np.minimum(d_outer, d_inner)) < 1.0
         assert np.mean(d_outer[d_outer < d_inner]) < 1.0
@@ -164,7 +169,7 @@ def test_wheel_circles_without_rendering_match_the_rendered_truth() -> None:
         circles = cyclist_wheel_circles(scene, 0, i / 10.0)
         for wt in frame.truth.wheels:
             c = circles[0 if wt.wheel == 2 else 1]
-            e = CAM.project_circle(c.center, c.normal, c.radius)
+            e = CAM.project_tyre(c.center, c.normal, c.radius, c.tread_width)
             assert e == wt.ellipse
             compared += 1
     assert compared >= 10

@@ -1,4 +1,6 @@
-"""Wheel ellipse -> ground point and heading cue, checked against CameraModel.project_circle."""
+"""Wheel ellipse -> ground point and heading cue, checked against CameraModel.project_tyre (the
+tyre outline: its circle swept over the tread width)."""
+from dataclasses import replace
 import math
 
 import numpy as np
@@ -9,16 +11,20 @@ from cyclist_state_ros.core.cyclist_association import (PairingParams, associate
                                                         TrackLife, TrackLifeParams)
 from cyclist_state_ros.core.types import Ellipse, WHEEL_FRONT, WHEEL_REAR, WHEEL_UNKNOWN
 from cyclist_state_ros.core.wheel_geometry import (WheelGeometryParams, lean_from_tilt,
-                                                   wheels_on_ground, wrap_angle)
+                                                   mid_plane_axis_ratio, wheels_on_ground,
+                                                   wrap_angle)
 
 CAM = tdcb_default_camera(1024, 512)
-# Exact prior (one diameter) so the size estimate has no prior error either.
-EXACT = WheelGeometryParams(wheel_diameter_min=0.7, wheel_diameter_max=0.7)
+TREAD = 0.045  # m: the tyres' width, as the renderer draws them (the outline is swept over it)
+# Exact priors (one diameter, one tread width) so the estimates have no prior error either.
+EXACT = WheelGeometryParams(wheel_diameter_min=0.7, wheel_diameter_max=0.7, tyre_width=TREAD,
+                            tyre_width_sigma=0.0)
 
 
-def wheel(x, y, heading, radius=0.35, camera=CAM):
-    return camera.project_circle(np.array([x, y, radius]),
-                                 np.array([-math.sin(heading), math.cos(heading), 0.0]), radius)
+def wheel(x, y, heading, radius=0.35, camera=CAM, tread=TREAD):
+    return camera.project_tyre(np.array([x, y, radius]),
+                               np.array([-math.sin(heading), math.cos(heading), 0.0]), radius,
+                               tread)
 
 
 POSES = [(8.0, 0.0, 0.3), (15.0, 3.0, 1.57), (25.0, -5.0, 0.0), (6.0, -3.0, 2.5),
@@ -44,6 +50,36 @@ def test_heading_is_one_of_the_axis_ratio_candidates(x, y, heading):
     assert math.degrees(error) < max(2.0, 3 * math.degrees(w.delta_sigma[0]))
 
 
+@pytest.mark.parametrize('x, y, heading', [(20.0, 1.0, 0.05), (30.0, -2.0, 3.1),
+                                             (12.0, 0.5, 0.12), (25.0, 3.0, -0.1)])
+def test_the_tread_is_taken_out_of_an_edge_on_wheels_axis_ratio(x, y, heading):
+    """An edge-on tyre's outline is a band the tread wide: read as a flat circle, its axis ratio
+    turns the wheel several degrees away from the line of sight; with the tread it does not."""
+    e = wheel(x, y, heading)
+    # Without pixel noise, so the axis-ratio interval is the point itself.
+    exact = replace(EXACT, ellipse_noise_px=0.01)
+    flat = replace(exact, tyre_width=0.0)
+    errors = {}
+    for name, params in (('tread', exact), ('flat', flat)):
+        w = wheels_on_ground([e], CAM, params)
+        errors[name] = math.degrees(np.min(np.abs(wrap_angle(w.heading_candidates(0)
+                                                             - heading))))
+    assert errors['tread'] < 0.3
+    assert errors['flat'] > 2.0
+    # A flat circle's ellipse is no longer read right with a tread prior: the prior matters.
+    e_flat = wheel(x, y, heading, tread=0.0)
+    assert wheels_on_ground([e_flat], CAM, flat).delta[0] < wheels_on_ground([e], CAM, flat).delta[0]
+
+
+def test_tread_prior_spread_widens_the_axis_ratio_std():
+    q, sigma = np.array([0.1, 0.5]), np.array([0.01, 0.01])
+    _, tight = mid_plane_axis_ratio(q, sigma, EXACT)
+    _, loose = mid_plane_axis_ratio(q, sigma, replace(EXACT, tyre_width_sigma=0.015))
+    assert np.all(loose > tight)
+    rho, same = mid_plane_axis_ratio(q, sigma, replace(EXACT, tyre_width=0.0))
+    assert np.array_equal(rho, q) and np.array_equal(same, sigma)
+
+
 def test_covariance_is_honest_under_pixel_noise():
     """Monte Carlo: the fused ground point's error matches its claimed covariance (NEES ~ 2)."""
     rng = np.random.default_rng(1)
@@ -58,7 +94,8 @@ def test_covariance_is_honest_under_pixel_noise():
         w = wheels_on_ground([noisy], CAM, params)
         d = w.xy[0] - truth
         nees.append(d @ np.linalg.solve(w.cov[0], d))
-    assert 1.0 < np.mean(nees) < 3.5
+    # About 1: the size estimate's prior error is inflated by size_error_frames on purpose.
+    assert 0.8 < np.mean(nees) < 3.5
 
 
 def test_range_uncertainty_grows_with_distance():
@@ -192,3 +229,19 @@ def test_lean_of_a_wheel_seen_from_the_side_is_unknown():
     _, side_sigma = lean_from_tilt(side.tilt, side.tilt_sigma, side.lean_basis, math.pi / 2)
     _, end_sigma = lean_from_tilt(end_on.tilt, end_on.tilt_sigma, end_on.lean_basis, 0.05)
     assert side_sigma[0] > 10 * end_sigma[0]
+
+
+def test_tyre_outline_is_the_circle_swept_over_its_tread():
+    c, r = np.array([20.0, 1.0, 0.35]), 0.35
+    end_on, side = np.array([0.0, 1.0, 0.0]), np.array([1.0, 0.0, 0.0])  # heading 0, pi/2
+    assert CAM.project_tyre(c, end_on, r, 0.0) == CAM.project_circle(c, end_on, r)
+    mid, outline = CAM.project_circle(c, end_on, r), CAM.project_tyre(c, end_on, r, TREAD)
+    # Seen (nearly) end-on the outline is a band the tread's image width wide, as tall.
+    depth = math.hypot(c[0] - CAM.x, c[1] - CAM.y)
+    assert outline.semi_minor - mid.semi_minor == pytest.approx(
+        0.5 * CAM.fx * TREAD / depth, rel=0.05)
+    assert outline.semi_major == pytest.approx(mid.semi_major, abs=0.05)
+    # From the side the tread hides behind the wheel: the outline is the circle's ellipse.
+    mid, outline = CAM.project_circle(c, side, r), CAM.project_tyre(c, side, r, TREAD)
+    assert outline.semi_major == pytest.approx(mid.semi_major, rel=0.005)
+    assert outline.semi_minor == pytest.approx(mid.semi_minor, rel=0.005)

@@ -13,7 +13,10 @@ Jacobian at the wheel centre, onto the plane perpendicular to the line of sight.
 (a vertical circle of radius r at range D) is an ellipse with semi-axes r / D along the vertical
 direction m and r / D * |n . d| across it, n the wheel plane's normal and d the line of sight. So
   D = r / s_major and |n . d| = s_minor / s_major = cos(elevation) |sin(heading - bearing)|,
-first-order exact in r / D (verified against CameraModel.project_circle in the tests).
+first-order exact in r / D (verified against CameraModel.project_circle in the tests). The
+ellipse is the tyre's outline, the circle swept over the tread width (CameraModel.project_tyre),
+whose minor axis is the circle's plus the tread's half image width; mid_plane_axis_ratio takes
+that out with a tyre width prior.
 The axis ratio leaves heading four-fold ambiguous (bearing +- delta, bearing + pi +- delta); the
 rear->front wheel vector and, over time, the direction of motion pick the candidate.
 """
@@ -50,6 +53,11 @@ class WheelGeometryParams:
     max_range: float = 60.0
     # Smallest usable semi-major axis, px. 1-50.
     min_semi_major_px: float = 3.0
+    # The tyre's width (tread), mean and std, m. 0-0.15 and 0-0.05. A tyre's outline is its
+    # circle swept over the tread: edge-on it is a band, not a line, so the axis ratio of the
+    # ellipse round it overstates |n . d| by about tyre_width / wheel diameter.
+    tyre_width: float = 0.045
+    tyre_width_sigma: float = 0.01
 
     def __post_init__(self) -> None:
         if not 0.1 < self.wheel_diameter_min <= self.wheel_diameter_max:
@@ -60,6 +68,9 @@ class WheelGeometryParams:
                 raise ValueError(f'{name} must be positive, got {getattr(self, name)}')
         if self.pitch_sigma < 0 or self.model_sigma < 0:
             raise ValueError('pitch_sigma and model_sigma must be >= 0')
+        if self.tyre_width < 0 or self.tyre_width_sigma < 0:
+            raise ValueError('tyre_width and tyre_width_sigma must be >= 0, got '
+                             f'{self.tyre_width}, {self.tyre_width_sigma}')
 
     @property
     def radius_mean(self) -> float:
@@ -134,6 +145,50 @@ def lean_from_tilt(tilt: np.ndarray, tilt_sigma: np.ndarray, lean_basis: np.ndar
     sigma = tilt_sigma / np.maximum(np.abs(slope), 1e-9)
     bad = ~np.isfinite(lean) | (np.abs(lean) > max_lean)
     return np.where(bad, np.nan, lean), np.where(bad, np.inf, sigma)
+
+
+def mid_plane_axis_ratio(outline_ratio: np.ndarray, outline_sigma: np.ndarray,
+                         params: WheelGeometryParams) -> tuple[np.ndarray, np.ndarray]:
+    """|n . d| of the tyre's mid-plane circle (and its std) from the axis ratio q of the
+    ellipse round its outline. Seen across the line of sight the tread sweeps the circle along
+    n's projection, which is perpendicular to the major axis n x d, by the tread's half width
+    on each side: q = rho + k sqrt(1 - rho^2), k = tyre_width / (2 r). Solved in closed form
+    (rho = sin alpha: sqrt(1 + k^2) sin(alpha + atan k) = q); the std adds the tread and wheel
+    size priors' spread through k."""
+    q = np.asarray(outline_ratio, dtype=float)
+    k = params.tyre_width / (2.0 * params.radius_mean)
+    if k <= 0.0:
+        return q, np.asarray(outline_sigma, dtype=float)
+    alpha = np.arcsin(np.clip(q / math.sqrt(1.0 + k * k), 0.0, 1.0)) - math.atan(k)
+    rho = np.sin(np.clip(alpha, 0.0, None))
+    k_sigma = k * math.hypot(params.tyre_width_sigma / params.tyre_width,
+                             params.radius_sigma / params.radius_mean)
+    across = np.sqrt(np.maximum(1.0 - rho ** 2, 0.0))
+    # d rho (1 - k rho / sqrt(1 - rho^2)) = dq - sqrt(1 - rho^2) dk; the slope flattens only
+    # for a wheel seen almost exactly side-on (rho > 0.99), where the ratio says little anyway.
+    slope = np.maximum(1.0 - k * rho / np.maximum(across, 1e-6), 0.5)
+    sigma = np.hypot(outline_sigma, across * k_sigma) / slope
+    return rho, sigma
+
+
+def _mid_plane_shape(q_plane: np.ndarray, rel_sigma: np.ndarray, params: WheelGeometryParams
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The tyre outline's quadratic forms (N, 2, 2) on the plane across the line of sight ->
+    the mid-plane circle's semi-major, |n . d| and its std, and the major axis direction (N, 2).
+    rel_sigma: pixel noise / semi-major of each ellipse.
+
+    The tread sweeps the circle along n's projection, which is perpendicular to the major axis
+    n x d: the outline keeps the circle's axes and the major's length, and the minor gains the
+    tread (mid_plane_axis_ratio takes it out). Seen almost from the side the swept minor can
+    outgrow the major (the tread makes the outline of a ratio-0.99 circle round): taking the
+    longer axis as the major then errs by at most sqrt(1 + k^2) - 1, 0.2 % of the size."""
+    evals, evecs = np.linalg.eigh(q_plane)  # ascending: the smallest belongs to the major axis
+    evals = np.maximum(evals, 1e-300)
+    s_major = 1.0 / np.sqrt(evals[:, 0])
+    outline_ratio = np.sqrt(evals[:, 0] / evals[:, 1])
+    ratio, ratio_sigma = mid_plane_axis_ratio(
+        outline_ratio, rel_sigma * np.sqrt(1.0 + outline_ratio ** 2), params)
+    return s_major, ratio, ratio_sigma, evecs[:, :, 0]
 
 
 def heading_candidates(bearing: float, delta: float) -> np.ndarray:
@@ -241,10 +296,8 @@ def wheels_on_ground(ellipses: list[Ellipse], camera: CameraModel,
     j1[:, 1, 2] = -camera.fy * yn / dz
     j2 = np.stack([np.einsum('nij,nj->ni', j1, m), np.einsum('nij,nj->ni', j1, m2)], axis=-1)
     q_plane = np.swapaxes(j2, 1, 2) @ _quadratic_forms(safe) @ j2
-    evals, evecs = np.linalg.eigh(q_plane)  # ascending: the smallest belongs to the major axis
-    evals = np.maximum(evals, 1e-300)
-    s_major = 1.0 / np.sqrt(evals[:, 0])
-    s_minor = 1.0 / np.sqrt(evals[:, 1])
+    s_major, ratio, ratio_sigma, major_dir = _mid_plane_shape(
+        q_plane, sigma_px / safe[:, 2], params)
     r_mean, r_sigma = params.radius_mean, params.radius_sigma
     dist = r_mean / s_major
     d_base = d_opt @ r_opt.T
@@ -278,10 +331,8 @@ def wheels_on_ground(ellipses: list[Ellipse], camera: CameraModel,
         reason[i] = 'ground point behind the camera'
     ok &= ~behind
 
-    # Heading cue: |n . d| = cos(elev) |sin(heading - bearing)|.
-    ratio = s_minor / s_major
+    # Heading cue: |n . d| = cos(elev) |sin(heading - bearing)| (the tread's share taken out).
     cos_elev = horiz
-    ratio_sigma = sigma_px * np.sqrt(1.0 + ratio ** 2) / safe[:, 2]
     # arcsin is flat near 90 deg and the ratio is capped at cos(elev), so a linearised std (and
     # the point estimate) would be biased there: use the interval that ratio +- 1 std maps to.
     ce = np.maximum(cos_elev, 1e-9)
@@ -293,7 +344,6 @@ def wheels_on_ground(ellipses: list[Ellipse], camera: CameraModel,
     # Lean cue: the major axis' tilt from the vertical m toward m2 (folded into (-pi/2, pi/2]).
     # An ellipse's orientation is known to about sigma / (a - b) (sigma / a when thin, as the
     # evaluation's noise model): nothing for a near-circle.
-    major_dir = evecs[:, :, 0]
     tilt = np.arctan(major_dir[:, 1] / np.where(np.abs(major_dir[:, 0]) < 1e-12, 1e-12,
                                                 major_dir[:, 0]))
     tilt_sigma = np.minimum(sigma_px / np.maximum(safe[:, 2] - safe[:, 3], 1e-6), math.pi)

@@ -4,7 +4,8 @@ Synthetic: scenes come from the renderer's scenario module (sample_scene: the sa
 `cyclist-state synth` renders). By default their ground truth (SequenceTruth, the shared format) is
 computed here from the scene geometry without rendering images: each wheel is the tyre's outer
 circle from the renderer's own geometry (render.cyclist_wheel_circles: lean and steering
-included), projected exactly (CameraModel.project_circle: the renderer's ellipses); its visible fraction counts only the image border. With render_truth the renderer's
+included), projected exactly as the renderer's outline of the tyre (CameraModel.project_tyre: the circle
+swept over the tread width); its visible fraction counts only the image border. With render_truth the renderer's
 own per-frame truth is used, which also counts occlusion by riders and other cyclists (slower:
 every frame is rendered).
 Bags: /ground_truth/ellipses (with the wheel labels), /ground_truth/states,
@@ -81,7 +82,8 @@ def scene_truth(scene, camera: CameraModel) -> SequenceTruth:
             # projects for its own truth.
             circles = cyclist_wheel_circles(scene, index, float(times[k]))
             for label, circle in zip((WHEEL_REAR, WHEEL_FRONT), circles):
-                e = camera.project_circle(circle.center, circle.normal, circle.radius)
+                e = camera.project_tyre(circle.center, circle.normal, circle.radius,
+                                        circle.tread_width)
                 if e is None:
                     continue
                 vis = _visible_fraction(e, camera)

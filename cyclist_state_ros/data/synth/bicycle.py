@@ -39,6 +39,7 @@ class WheelCircle:
     contour: np.ndarray
     e1: np.ndarray | None = None  # in-plane axes: e1 horizontal along the wheel, e2 "up"
     e2: np.ndarray | None = None
+    tread_width: float = 0.0  # m: the tyre's width; its outline is the circle swept over it
 
 
 def _shade(color: tuple[int, int, int], factor: float) -> tuple[int, int, int]:
@@ -74,7 +75,9 @@ def wheel_circles(spec: BicycleSpec, pose: BicyclePose, index: int = 0,
                   contour_points: int = 64) -> list[WheelCircle]:
     """The exact 3D tyre circles (rear, front) of a bicycle in this pose, base_link.
 
-    Their images are the ground-truth ellipses: CameraModel.project_circle(center, normal, radius).
+    Their images are the ground-truth ellipses: CameraModel.project_tyre(center, normal, radius,
+    tread_width), the tyre's outline (a tyre's cross-section is about round: tread width =
+    tyre height).
     """
     R = spec.wheel_diameter / 2
     rot = _frame_rotation(pose)
@@ -86,7 +89,8 @@ def wheel_circles(spec: BicycleSpec, pose: BicyclePose, index: int = 0,
         e2 = rot @ np.array([0.0, 0.0, 1.0])
         normal = rot @ np.array([-math.sin(yaw), math.cos(yaw), 0.0])
         out.append(WheelCircle((index, wi), center, normal, R,
-                               circle_points(center, e1, e2, R, contour_points), e1, e2))
+                               circle_points(center, e1, e2, R, contour_points), e1, e2,
+                               tread_width=spec.tyre_height))
     return out
 
 
@@ -154,8 +158,10 @@ def bicycle_primitives(spec: BicycleSpec, pose: BicyclePose, index: int, light: 
                 prims.append(Primitive('tube', [np.stack([center, b])], rim_col, SPOKE,
                                        radius=0.02, group=wi, order=0))
         prims.append(Primitive('poly', [inner, rim_in], rim_col, RIM, group=wi, order=1))
+        # The tyre is a ring swept over its tread width: seen edge-on, a band, not a line.
+        sweep = 0.5 * wheel.tread_width * wheel.normal
         prims.append(Primitive('poly', [outer, inner], tyre_col, TYRE, wheel_key=key, group=wi,
-                               order=2))
+                               order=2, sweep=sweep))
         if spec.sidewall_color is not None:  # tan or reflective sidewall band inside the tread
             band_out = circle_points(center, e1, e2, R - 0.35 * spec.tyre_height, circle_points_n)
             band_in = circle_points(center, e1, e2, R - 0.9 * spec.tyre_height, circle_points_n)

@@ -6,7 +6,7 @@ boolean masks for occlusion ground truth and into the shadow mask (points moved 
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import cv2
 import numpy as np
@@ -39,6 +39,9 @@ class Primitive:
     group: int | None = None
     order: int = 0
     holes: bool = True  # poly: contours after the first are holes (else all are outlines)
+    # poly: half the extent (3D vector, m) the contours are swept over, both ways (a tyre's
+    # tread): the outline becomes the convex hull of both ends, each hole their intersection.
+    sweep: np.ndarray | None = None
 
 
 @dataclass
@@ -148,6 +151,8 @@ def project_primitive(camera: CameraModel, prim: Primitive, owner: int = -1) -> 
                          float(pc[0, 2]),
                          (uv[0] - r_px, uv[1] - r_px, uv[0] + r_px, uv[1] + r_px),
                          prim.wheel_key, owner, prim.group, prim.order)
+    if prim.kind == 'poly' and prim.sweep is not None:
+        return _project_swept(camera, prim, owner)
     contours, depths = [], []
     width_px = 0.0
     for pts in prim.points:
@@ -264,3 +269,27 @@ def circle_points(center: np.ndarray, e1: np.ndarray, e2: np.ndarray, radius: fl
     """(n, 3) points of the 3D circle center + r (cos t e1 + sin t e2)."""
     t = phase + np.linspace(0.0, 2.0 * np.pi, n, endpoint=False)
     return center + radius * (np.cos(t)[:, None] * e1 + np.sin(t)[:, None] * e2)
+
+
+def _project_swept(camera: CameraModel, prim: Primitive, owner: int) -> Projected | None:
+    """A convex outline (and convex holes) swept along prim.sweep: the outline's image is the
+    hull of its two swept ends, a hole's the intersection of its ends (what stays open)."""
+    ends = []
+    for k in (-1.0, 1.0):
+        moved = replace(prim, points=[p + k * prim.sweep for p in prim.points], sweep=None)
+        proj = project_primitive(camera, moved, owner)
+        if proj is None or len(proj.contours) != len(prim.points):
+            return project_primitive(camera, replace(prim, sweep=None), owner)
+        ends.append(proj)
+    a, b = ends
+    outline = cv2.convexHull(np.concatenate([a.contours[0], b.contours[0]]).astype(np.float32))
+    contours = [outline.reshape(-1, 2).astype(float)]
+    for ha, hb in zip(a.contours[1:], b.contours[1:]):
+        area, hole = cv2.intersectConvexConvex(ha.astype(np.float32), hb.astype(np.float32))
+        if area > 0 and hole is not None and len(hole) >= 3:
+            contours.append(hole.reshape(-1, 2).astype(float))
+    allp = contours[0]
+    bbox = (float(allp[:, 0].min()), float(allp[:, 1].min()), float(allp[:, 0].max()),
+            float(allp[:, 1].max()))
+    return Projected('poly', contours, prim.color, prim.part, 0.0, 0.5 * (a.depth + b.depth),
+                     bbox, prim.wheel_key, owner, prim.group, prim.order, prim.holes)

@@ -7,7 +7,8 @@ white balance, gamma, motion blur, defocus, vignetting, sensor noise, JPEG artef
 
 Ground truth from the same geometry (cyclist_wheel_circles gives the 3D wheel circles without
 rendering):
-- each wheel's ellipse is CameraModel.project_circle of the tyre's outer 3D circle, exactly;
+- each wheel's ellipse is CameraModel.project_tyre of the tyre's outer 3D circle swept over its
+  tread width (the outline drawn: an edge-on tyre is a band), exactly along its axes;
 - visible_fraction is the fraction (by image arc length) of that outer contour inside the image and
   not covered by anything drawn later: other cyclists, static objects, moving cars, the ego's
   bonnet, and the cyclist's own rider, frame tubes, mudguards, cranks and other wheel (only the
@@ -115,8 +116,8 @@ def bicycle_pose(cyclist: CyclistSpec, t: float, ego_x: float, ego_y: float, ego
 
 def cyclist_wheel_circles(scene: SceneSpec, index: int, t: float) -> list[WheelCircle]:
     """Exact 3D tyre circles (rear, front; base_link of the ego at time t) of one cyclist: the
-    geometry the renderer draws, without rendering. Ellipse = camera.project_circle(center,
-    normal, radius); visibility (occlusion) needs the renderer."""
+    geometry the renderer draws, without rendering. Ellipse = camera.project_tyre(center,
+    normal, radius, tread_width); visibility (occlusion) needs the renderer."""
     ex, ey, eyaw = (float(v[0]) for v in scene.ego_motion.pose(np.array([t])))
     pose, _ = bicycle_pose(scene.cyclists[index], t, ex, ey, eyaw)
     return wheel_circles(scene.cyclists[index].bike, pose, index)
@@ -483,7 +484,8 @@ class SequenceRenderer:
         for k, wheels in enumerate(cyc_wheels):
             trackid = self.scene.cyclists[k].trackid
             for wheel in wheels:
-                ellipse = cam.project_circle(wheel.center, wheel.normal, wheel.radius)
+                ellipse = cam.project_tyre(wheel.center, wheel.normal, wheel.radius,
+                                           wheel.tread_width)
                 if ellipse is None:
                     continue
                 x0, y0, x1, y1 = ellipse_bounding_box(ellipse)
