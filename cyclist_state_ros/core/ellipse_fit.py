@@ -143,6 +143,9 @@ SECTOR_MIN_BACKED = 0.25
 RIM_TO_TYRE_SCALES = (1.06, 1.45)
 RIM_TO_TYRE_RATIO = 0.87
 RIM_INFERRED_SUPPORT = 0.5
+BAND_MAX_RATIO = 0.35
+BAND_MIN_SIDE_PIXELS = 5
+BAND_TIP_REACH = 0.2
 
 
 @dataclass
@@ -1094,6 +1097,54 @@ def _stretch_to_box(row: np.ndarray, box: np.ndarray) -> tuple[np.ndarray, float
     return np.array([cx + shift * ca, cy + shift * sa, new_a, b, ang]), span
 
 
+def _band_extents(row: np.ndarray, e: _Edges) -> np.ndarray:
+    """A thin pick (axis ratio < BAND_MAX_RATIO) set to the extents of the band it sits on.
+
+    An edge-on tyre's outline is its thin mid-plane ellipse swept over the tread: a band with
+    nearly straight sides and rounded ends, whose ellipse (what geometry and labels mean) has
+    the band's half width across and its half length along. A least-squares ellipse through
+    the straight sides comes out too long. So the minor axis and centre line come from the
+    sides' edges (median offsets across, within the middle half), each end from the outermost
+    edges whose gradient points along the axis; an end not found (lost in the wheel's own
+    shadow, hidden) stays where the fit put it."""
+    cx, cy, a, b, ang = (float(v) for v in row)
+    if b >= BAND_MAX_RATIO * a:
+        return row
+    pts, grads = _edge_pixels(e)
+    ca, sa = math.cos(ang), math.sin(ang)
+    dx, dy = pts[:, 0] - cx, pts[:, 1] - cy
+    u, v = ca * dx + sa * dy, -sa * dx + ca * dy
+    gu = ca * grads[:, 0] + sa * grads[:, 1]
+    gv = -sa * grads[:, 0] + ca * grads[:, 1]
+    gn = np.hypot(gu, gv) + 1e-12
+    reach = max(1.5, 0.5 * b)
+    side = (np.abs(u) < 0.5 * a) & (np.abs(np.abs(v) - b) < reach) & (np.abs(gv) > 0.8 * gn)
+    upper, lower = side & (v > 0), side & (v < 0)
+    if upper.sum() < BAND_MIN_SIDE_PIXELS or lower.sum() < BAND_MIN_SIDE_PIXELS:
+        return row
+    v_hi, v_lo = float(np.median(v[upper])), float(np.median(v[lower]))
+    new_b, v0 = 0.5 * (v_hi - v_lo), 0.5 * (v_hi + v_lo)
+    cap = ((np.abs(u) > a - BAND_TIP_REACH * a - 2.0) & (np.abs(u) < a + 2.0)
+           & (np.abs(v - v0) < new_b) & (np.abs(gu) > 0.6 * gn))
+    ends = []
+    for sign in (1.0, -1.0):
+        here = cap & (sign * u > 0)
+        if here.sum() < 2:
+            ends.append(a)
+            continue
+        # The strongest step along the axis near the fitted tip (1 px bins): the band's end.
+        bins = np.floor(sign * u[here]).astype(int)
+        weight = np.bincount(bins - bins.min(), weights=np.abs(gu[here]))
+        k = int(np.argmax(weight))
+        in_bin = bins - bins.min() == k
+        ends.append(float(np.average(sign * u[here][in_bin], weights=np.abs(gu[here][in_bin]))))
+    u_hi, u_lo = ends[0], -ends[1]
+    new_a, u0 = 0.5 * (u_hi - u_lo), 0.5 * (u_hi + u_lo)
+    if not (new_b > 0.5 and new_a > new_b):
+        return row
+    return np.array([cx + u0 * ca - v0 * sa, cy + u0 * sa + v0 * ca, new_a, new_b, ang])
+
+
 def _fills_box(row: np.ndarray, box: np.ndarray) -> float:
     """How much of the box an ellipse spans: the larger of (bounds width / box width) and (bounds
     height / box height); 0 when its centre is off the box centre by > 15 % of the box size."""
@@ -1391,6 +1442,8 @@ def fit_wheel_ellipse_detailed(image: np.ndarray, box, params: EllipseFitParams 
     stretched = _stretch_to_box(final, box_work)
     if stretched is not None:
         final, final_support = stretched[0], final_support * stretched[1]
+    else:
+        final = _band_extents(final, e)
     ellipse = _to_ellipse(final, scale, (cx0, cy0))
     wheel = box.wheel if isinstance(box, WheelDetection) else 0
     result = WheelEllipse(ellipse, float(final_support), float(final_residual / scale),
