@@ -430,3 +430,38 @@ def test_rectangle_outline_filling_its_box_is_no_wheel():
     image = cv2.GaussianBlur(image, (0, 0), 1.0)
     result = fit_wheel_ellipse_detailed(image, (20, 30, 100, 90))
     assert result.ellipse is None and result.reason
+
+
+@pytest.mark.parametrize('heading, lean', [(0.02, 0.0), (3.12, 0.1)])
+def test_edge_on_tyre_with_tread_is_fitted_to_its_band(heading, lean, monkeypatch):
+    """An edge-on tyre swept over its tread is a band with straight sides: its ellipse (the
+    outline's extents, CameraModel.project_tyre) is found, where a least-squares ellipse
+    through the sides alone comes out too long."""
+    from cyclist_state_ros.core.camera import tdcb_default_camera
+    from cyclist_state_ros.core.ellipse import ellipse_bounding_box
+    from cyclist_state_ros.data.synth.bicycle import BicyclePose, bicycle_primitives
+    from cyclist_state_ros.data.synth.primitives import TYRE, project_primitive, rasterize
+    from cyclist_state_ros.data.synth.scenarios import sample_bicycle
+    import cyclist_state_ros.core.ellipse_fit as ellipse_fit
+    cam = tdcb_default_camera(1024, 512)
+    bike = sample_bicycle(np.random.default_rng(3))
+    pose = BicyclePose(rear_x=9.0, rear_y=0.8, heading=heading, steer=0.0, wheel_angle=0.4,
+                       crank_angle=1.0, lean=lean)
+    prims, wheels = bicycle_primitives(bike, pose, 0, 1.0, 96)
+    wheel = wheels[0]
+    tyre = next(p for p in prims if p.part == TYRE and p.wheel_key == wheel.key)
+    image = np.full((cam.height, cam.width, 3), 170, np.uint8)
+    rasterize(image, project_primitive(cam, tyre))
+    image = cv2.GaussianBlur(image, (0, 0), 0.7)
+    truth = cam.project_tyre(wheel.center, wheel.normal, wheel.radius, wheel.tread_width)
+    assert truth.semi_minor / truth.semi_major < 0.2
+    x0, y0, x1, y1 = ellipse_bounding_box(truth)
+    box = (x0 - 2, y0 - 3, x1 + 2, y1 + 3)
+    fitted = fit_wheel_ellipse(image, box)
+    assert fitted is not None
+    assert ellipse_overlap(fitted.ellipse, truth) > 0.85
+    assert fitted.ellipse.semi_major == pytest.approx(truth.semi_major, abs=1.0)
+    monkeypatch.setattr(ellipse_fit, '_band_extents', lambda row, e: row)
+    plain = fit_wheel_ellipse(image, box)
+    assert plain is None or (abs(plain.ellipse.semi_major - truth.semi_major)
+                             > abs(fitted.ellipse.semi_major - truth.semi_major))
