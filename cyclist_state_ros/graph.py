@@ -6,6 +6,7 @@ the user's extra parameter file, and the Fast DDS shared-memory profile for larg
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+import fcntl
 import os
 from pathlib import Path
 import signal
@@ -56,6 +57,39 @@ def wait_for_graph(checks: list[tuple[str, Callable[[], bool]]], graph: 'NodeGra
             return []
         time.sleep(0.1)
     return pending
+
+
+SHM_DIR = Path('/dev/shm')
+
+
+def remove_stale_shared_memory(directory: Path = SHM_DIR) -> list[str]:
+    """Delete Fast DDS shared-memory segments that no live process holds; their names.
+
+    A participant holds an exclusive flock on each segment's `<name>_el` file while it lives.
+    One that dies without shutting down (SIGKILL, OOM) leaves both files behind, and with the
+    large-image profile each segment is 268 MB of RAM until the files are removed."""
+    removed = []
+    for lock_path in sorted(directory.glob('fastrtps_*_el')):
+        try:
+            fd = os.open(lock_path, os.O_RDWR)
+        except OSError:
+            continue  # gone meanwhile, or another user's
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(fd)
+            continue  # held: its participant is alive
+        try:
+            segment = lock_path.with_name(lock_path.name[:-len('_el')])
+            for path in (segment, lock_path):
+                try:
+                    path.unlink()
+                except FileNotFoundError:
+                    pass
+            removed.append(segment.name)
+        finally:
+            os.close(fd)
+    return removed
 
 
 def _die_with_parent() -> None:
@@ -171,6 +205,8 @@ class NodeGraph:
             except subprocess.TimeoutExpired:
                 node.process.kill()
                 codes[name] = node.process.wait()
+        if any(code != 0 for code in codes.values()):
+            remove_stale_shared_memory()  # a node that was killed left its segments behind
         return codes
 
     def __enter__(self) -> 'NodeGraph':

@@ -22,3 +22,9 @@ def shared_data() -> Path:
     if not path.is_dir():
         pytest.skip(f'{path} not present: real benchmark data lives only beside the CI checkout')
     return path
+
+
+def pytest_sessionfinish(session, exitstatus) -> None:
+    """Fault tests SIGKILL nodes on purpose; free the shared memory they could not release."""
+    from cyclist_state_ros.graph import remove_stale_shared_memory
+    remove_stale_shared_memory()

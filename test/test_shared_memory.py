@@ -1,0 +1,69 @@
+"""Fast DDS segments of killed participants are found (their flock is free) and removed."""
+import fcntl
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import time
+
+from cyclist_state_ros.graph import SHM_DIR, graph_environment, remove_stale_shared_memory
+
+PARTICIPANT = ('import rclpy, time\n'
+               'from std_msgs.msg import String\n'
+               'rclpy.init(); node = rclpy.create_node("shm_probe")\n'
+               'node.create_publisher(String, "shm_probe", 10)\n'
+               'print("up", flush=True); time.sleep(60)\n')
+
+
+def _pair(directory: Path, name: str) -> tuple[Path, Path]:
+    segment, lock = directory / f'fastrtps_{name}', directory / f'fastrtps_{name}_el'
+    segment.write_bytes(b'\0' * 64)
+    lock.touch()
+    return segment, lock
+
+
+def test_only_segments_nobody_holds_are_removed(tmp_path):
+    live, live_lock = _pair(tmp_path, 'live')
+    dead, dead_lock = _pair(tmp_path, 'dead')
+    other = tmp_path / 'not_fastdds'
+    other.touch()
+    fd = os.open(live_lock, os.O_RDWR)
+    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)  # as a running participant does
+    try:
+        assert remove_stale_shared_memory(tmp_path) == ['fastrtps_dead']
+    finally:
+        os.close(fd)
+    assert live.exists() and live_lock.exists() and other.exists()
+    assert not dead.exists() and not dead_lock.exists()
+
+
+def _start_participant() -> tuple[subprocess.Popen, set[str]]:
+    before = set(p.name for p in SHM_DIR.glob('fastrtps_*'))
+    proc = subprocess.Popen([sys.executable, '-c', PARTICIPANT], env=graph_environment(),
+                            stdout=subprocess.PIPE, text=True)
+    assert proc.stdout.readline().strip() == 'up'
+    return proc, set(p.name for p in SHM_DIR.glob('fastrtps_*')) - before
+
+
+def test_a_killed_participants_segments_go_a_live_ones_stay():
+    killed, killed_files = _start_participant()
+    alive, alive_files = _start_participant()
+    try:
+        own = {n for n in killed_files if not n.startswith('fastrtps_port')}
+        assert own, 'the shared-memory profile gives each participant its own segment'
+        killed.send_signal(signal.SIGKILL)
+        killed.wait(timeout=10)
+        assert all((SHM_DIR / n).exists() for n in own)  # Fast DDS leaves them behind
+        removed = set(remove_stale_shared_memory())
+        assert {n for n in own if not n.endswith('_el')} <= removed
+        assert not any((SHM_DIR / n).exists() for n in own)
+        mine = {n for n in alive_files if not n.startswith('fastrtps_port')}
+        assert mine and all((SHM_DIR / n).exists() for n in mine)
+    finally:
+        for proc in (killed, alive):
+            if proc.poll() is None:
+                proc.kill()
+            proc.wait(timeout=10)
+        time.sleep(0.1)
+        remove_stale_shared_memory()
