@@ -432,11 +432,12 @@ def test_rectangle_outline_filling_its_box_is_no_wheel():
     assert result.ellipse is None and result.reason
 
 
-@pytest.mark.parametrize('heading, lean', [(0.02, 0.0), (3.12, 0.1)])
+# Headings along the line of sight to the wheel (bearing 0.0955 rad from the camera), both ways.
+@pytest.mark.parametrize('heading, lean', [(0.0955, 0.0), (0.0955 + math.pi, 0.0)])
 def test_edge_on_tyre_with_tread_is_fitted_to_its_band(heading, lean, monkeypatch):
-    """An edge-on tyre swept over its tread is a band with straight sides: its ellipse (the
-    outline's extents, CameraModel.project_tyre) is found, where a least-squares ellipse
-    through the sides alone comes out too long."""
+    """An edge-on tyre (a torus of the tread's width) is a band with straight sides and round
+    ends: its ellipse (the outline's extents, CameraModel.project_tyre) is found, where a
+    least-squares ellipse through the sides comes out too long."""
     from cyclist_state_ros.core.camera import tdcb_default_camera
     from cyclist_state_ros.core.ellipse import ellipse_bounding_box
     from cyclist_state_ros.data.synth.bicycle import BicyclePose, bicycle_primitives

@@ -46,17 +46,19 @@ def test_tyre_alone_edges_lie_on_the_ground_truth_ellipse(x, y, heading, steer, 
         tyre = next(p for p in prims if p.part == TYRE and p.wheel_key == wheel.key)
         image = np.full((CAM.height, CAM.width, 3), 180, np.uint8)
         rasterize(image, project_primitive(CAM, tyre))
-        # The tyre is its ring swept over the tread width: the outline is the ground truth,
-        # the hole's edges lie on the inner circle at either end of the sweep.
+        # The tyre is a torus of the tread's width: its outline is the ground truth, its
+        # opening the tube's centre circle shrunk by the tube's image radius.
         assert wheel.tread_width == bike.tyre_height
         outer = CAM.project_tyre(wheel.center, wheel.normal, wheel.radius, wheel.tread_width)
-        half = 0.5 * wheel.tread_width * wheel.normal
-        inner = [CAM.project_circle(wheel.center + k * half, wheel.normal,
-                                    wheel.radius - bike.tyre_height) for k in (-1, 1)]
+        tube = 0.5 * wheel.tread_width
+        mid = CAM.project_circle(wheel.center, wheel.normal, wheel.radius - tube)
+        shrink = outer.semi_major - mid.semi_major
+        inner = Ellipse(mid.center_x, mid.center_y, mid.semi_major - shrink,
+                        max(mid.semi_minor - shrink, 0.1), mid.angle)
         pts = _edge_points(image)
         assert len(pts) > 20
         d_outer = _nearest(pts, ellipse_points(outer, 3000))
-        d_inner = np.minimum(*(_nearest(pts, ellipse_points(e, 3000)) for e in inner))
+        d_inner = _nearest(pts, ellipse_points(inner, 3000))
         # Every edge pixel belongs to the outer or the inner contour of the tyre ring ...
         assert np.mean(np.minimum(d_outer, d_inner)) < 1.0
         assert np.mean(d_outer[d_outer < d_inner]) < 1.0

@@ -1,5 +1,5 @@
 """Wheel ellipse -> ground point and heading cue, checked against CameraModel.project_tyre (the
-tyre outline: its circle swept over the tread width)."""
+tyre outline: a torus of the tread's width)."""
 from dataclasses import replace
 import math
 
@@ -231,7 +231,7 @@ def test_lean_of_a_wheel_seen_from_the_side_is_unknown():
     assert side_sigma[0] > 10 * end_sigma[0]
 
 
-def test_tyre_outline_is_the_circle_swept_over_its_tread():
+def test_tyre_outline_is_a_torus_of_the_treads_width():
     c, r = np.array([20.0, 1.0, 0.35]), 0.35
     end_on, side = np.array([0.0, 1.0, 0.0]), np.array([1.0, 0.0, 0.0])  # heading 0, pi/2
     assert CAM.project_tyre(c, end_on, r, 0.0) == CAM.project_circle(c, end_on, r)

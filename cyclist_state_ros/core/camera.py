@@ -127,39 +127,25 @@ class CameraModel:
 
     def project_tyre(self, center: np.ndarray, normal: np.ndarray, radius: float,
                      tread_width: float) -> Ellipse | None:
-        """Image ellipse of a tyre's outline: the circle of `radius` swept along its normal over
-        the tread width (m), as a labeller draws it round the wheel. tread_width 0 gives
-        project_circle exactly.
+        """Image ellipse of a tyre's outline, as a labeller draws it round the wheel: a tyre of
+        outer `radius` with a round cross-section tread_width (m) across, i.e. a torus whose
+        tube (radius tread_width / 2) runs round the circle of radius - tread_width / 2.
+        tread_width 0 gives project_circle exactly.
 
-        The outline is the mid-plane circle's ellipse M swept along the image vector t between
-        the two ends' centres. In the frame where M is the unit circle that is a circle swept by
-        +-eps: the ellipse stretched to 1 + eps along the sweep (the swept outline's extents along
-        and across it); mapped back its shape matrix is S + (2 / eps + 1) (t/2)(t/2)^T, S = M's.
-        So an edge-on tyre is a band the tread's image width wide, not a line (wheel_geometry
-        takes the tread out again for the heading)."""
-        mid = self.project_circle(center, normal, radius)
-        if mid is None or tread_width <= 0.0:
-            return mid
-        normal = np.asarray(normal, dtype=float)
-        offset = 0.5 * tread_width * normal / np.linalg.norm(normal)
-        ends = [self.project_circle(np.asarray(center, dtype=float) + k * offset, normal, radius)
-                for k in (-1.0, 1.0)]
-        if any(e is None for e in ends):
-            return mid
-        half = 0.5 * np.array([ends[1].center_x - ends[0].center_x,
-                               ends[1].center_y - ends[0].center_y])
-        ca, sa = math.cos(mid.angle), math.sin(mid.angle)
-        axes = np.array([[ca, -sa], [sa, ca]])  # columns: major, minor directions
-        shape = axes @ np.diag([mid.semi_major ** 2, mid.semi_minor ** 2]) @ axes.T
-        eps = math.sqrt(float(half @ np.linalg.solve(shape, half)))
-        if eps < 1e-12:
-            return mid
-        swept = shape + (2.0 / eps + 1.0) * np.outer(half, half)
-        evals, evecs = np.linalg.eigh(swept)  # ascending: minor first
-        major_dir = evecs[:, 1]
-        angle = math.atan2(major_dir[1], major_dir[0]) % math.pi
-        return Ellipse(mid.center_x, mid.center_y, float(math.sqrt(evals[1])),
-                       float(math.sqrt(evals[0])), angle)
+        The outline is that circle's ellipse grown by the tube's image radius all round (the
+        envelope of the tube's spheres, at the wheel centre's depth): seen from the side the
+        tyre's outer circle, seen edge-on a band the tread wide with round ends, not a line.
+        wheel_geometry takes the tread out again for the heading."""
+        if tread_width <= 0.0:
+            return self.project_circle(center, normal, radius)
+        tube = 0.5 * tread_width
+        mid = self.project_circle(center, normal, radius - tube)
+        if mid is None:
+            return None
+        depth = float(self.base_to_optical(np.asarray(center, dtype=float)[None])[0, 2])
+        grow = 0.5 * (self.fx + self.fy) * tube / depth
+        return Ellipse(mid.center_x, mid.center_y, mid.semi_major + grow, mid.semi_minor + grow,
+                       mid.angle)
 
 def tdcb_default_camera(width: int = 2048, height: int = 1024) -> CameraModel:
     """A camera like TDCB's (Daimler stereo rig, left camera), scaled to width x height."""

@@ -146,6 +146,8 @@ RIM_INFERRED_SUPPORT = 0.5
 BAND_MAX_RATIO = 0.35
 BAND_MIN_SIDE_PIXELS = 5
 BAND_TIP_REACH = 0.2
+BAND_MIN_FLATNESS = 0.93  # between an ellipse's 0.85 and a band's 1
+BAND_SIDE_REACH = 0.35
 
 
 @dataclass
@@ -162,7 +164,7 @@ class EllipseFitParams:
     """An arc may lie at most this RMS distance (px) from its candidate ellipse."""
     min_support: float = 0.45
     """Ellipses less supported than this are rejected; in box mode: 'no good ellipse'."""
-    min_axis_ratio: float = 0.08
+    min_axis_ratio: float = 0.05
     """Smallest semi-minor / semi-major accepted (edge-on wheels go down to about 0.1)."""
     max_residual: float = 1.5
     """Largest RMS distance (px of the working image, sub-pixel edges) of an ellipse's backing
@@ -1103,10 +1105,12 @@ def _band_extents(row: np.ndarray, e: _Edges) -> np.ndarray:
     An edge-on tyre's outline is its thin mid-plane ellipse swept over the tread: a band with
     nearly straight sides and rounded ends, whose ellipse (what geometry and labels mean) has
     the band's half width across and its half length along. A least-squares ellipse through
-    the straight sides comes out too long. So the minor axis and centre line come from the
-    sides' edges (median offsets across, within the middle half), each end from the outermost
-    edges whose gradient points along the axis; an end not found (lost in the wheel's own
-    shadow, hidden) stays where the fit put it."""
+    the straight sides comes out too long. Where the sides are that straight (as wide at half
+    the length as at the centre, unlike an ellipse), the minor axis and centre line come from
+    the sides' edges (median offsets across, within the middle half) and each end from the
+    strongest step along the axis near the fitted tip; an end not found (lost in the wheel's
+    own shadow, hidden) stays where the fit put it. A tyre seen only partly edge-on (its
+    mid-plane ellipse as wide as the tread) keeps the least-squares fit."""
     cx, cy, a, b, ang = (float(v) for v in row)
     if b >= BAND_MAX_RATIO * a:
         return row
@@ -1117,13 +1121,24 @@ def _band_extents(row: np.ndarray, e: _Edges) -> np.ndarray:
     gu = ca * grads[:, 0] + sa * grads[:, 1]
     gv = -sa * grads[:, 0] + ca * grads[:, 1]
     gn = np.hypot(gu, gv) + 1e-12
-    reach = max(1.5, 0.5 * b)
+    reach = max(1.5, BAND_SIDE_REACH * b)  # px of the working image
     side = (np.abs(u) < 0.5 * a) & (np.abs(np.abs(v) - b) < reach) & (np.abs(gv) > 0.8 * gn)
     upper, lower = side & (v > 0), side & (v < 0)
     if upper.sum() < BAND_MIN_SIDE_PIXELS or lower.sum() < BAND_MIN_SIDE_PIXELS:
         return row
     v_hi, v_lo = float(np.median(v[upper])), float(np.median(v[lower]))
     new_b, v0 = 0.5 * (v_hi - v_lo), 0.5 * (v_hi + v_lo)
+    # Band or ellipse? A flat circle's ellipse narrows to 0.85 of its width at 0.53 a from
+    # the centre (the least-squares fit is right there); a swept tyre's straight sides keep it
+    # (the fit's a is long on a band, so the shoulder is looked for well inside it).
+    across = np.abs(v - v0)
+    centre = side & (np.abs(u) < 0.25 * a)
+    shoulder = ((np.abs(u) > 0.45 * a) & (np.abs(u) < 0.6 * a)
+                & (np.abs(across - b) < reach) & (np.abs(gv) > 0.8 * gn))
+    if centre.sum() < 3 or shoulder.sum() < 3:
+        return row
+    if np.median(across[shoulder]) < BAND_MIN_FLATNESS * np.median(across[centre]):
+        return row
     cap = ((np.abs(u) > a - BAND_TIP_REACH * a - 2.0) & (np.abs(u) < a + 2.0)
            & (np.abs(v - v0) < new_b) & (np.abs(gu) > 0.6 * gn))
     ends = []

@@ -14,8 +14,8 @@ Jacobian at the wheel centre, onto the plane perpendicular to the line of sight.
 direction m and r / D * |n . d| across it, n the wheel plane's normal and d the line of sight. So
   D = r / s_major and |n . d| = s_minor / s_major = cos(elevation) |sin(heading - bearing)|,
 first-order exact in r / D (verified against CameraModel.project_circle in the tests). The
-ellipse is the tyre's outline, the circle swept over the tread width (CameraModel.project_tyre),
-whose minor axis is the circle's plus the tread's half image width; mid_plane_axis_ratio takes
+ellipse is the tyre's outline (CameraModel.project_tyre: a torus of the tread's width), whose
+minor axis holds the tread's half image width besides the circle's; mid_plane_axis_ratio takes
 that out with a tyre width prior.
 The axis ratio leaves heading four-fold ambiguous (bearing +- delta, bearing + pi +- delta); the
 rear->front wheel vector and, over time, the direction of motion pick the candidate.
@@ -53,9 +53,9 @@ class WheelGeometryParams:
     max_range: float = 60.0
     # Smallest usable semi-major axis, px. 1-50.
     min_semi_major_px: float = 3.0
-    # The tyre's width (tread), mean and std, m. 0-0.15 and 0-0.05. A tyre's outline is its
-    # circle swept over the tread: edge-on it is a band, not a line, so the axis ratio of the
-    # ellipse round it overstates |n . d| by about tyre_width / wheel diameter.
+    # The tyre's width (tread), mean and std, m. 0-0.15 and 0-0.05. A tyre's outline is a
+    # torus's: edge-on a band the tread wide, not a line, so the axis ratio of the ellipse
+    # round it overstates |n . d| by up to tyre_width / wheel diameter.
     tyre_width: float = 0.045
     tyre_width_sigma: float = 0.01
 
@@ -149,39 +149,28 @@ def lean_from_tilt(tilt: np.ndarray, tilt_sigma: np.ndarray, lean_basis: np.ndar
 
 def mid_plane_axis_ratio(outline_ratio: np.ndarray, outline_sigma: np.ndarray,
                          params: WheelGeometryParams) -> tuple[np.ndarray, np.ndarray]:
-    """|n . d| of the tyre's mid-plane circle (and its std) from the axis ratio q of the
-    ellipse round its outline. Seen across the line of sight the tread sweeps the circle along
-    n's projection, which is perpendicular to the major axis n x d, by the tread's half width
-    on each side: q = rho + k sqrt(1 - rho^2), k = tyre_width / (2 r). Solved in closed form
-    (rho = sin alpha: sqrt(1 + k^2) sin(alpha + atan k) = q); the std adds the tread and wheel
-    size priors' spread through k."""
+    """|n . d| of the tyre's circle (and its std) from the axis ratio q of the ellipse round
+    its outline. A tyre of round cross-section (tube radius w / 2) is its tube's centre circle
+    (radius r - w / 2) grown by w / 2 all round: across the line of sight both semi-axes gain
+    w / 2, the major stays r, so q = rho (1 - k) + k with k = tyre_width / (2 r), i.e.
+    rho = (q - k) / (1 - k); the std adds the tread and wheel size priors' spread through k."""
     q = np.asarray(outline_ratio, dtype=float)
     k = params.tyre_width / (2.0 * params.radius_mean)
     if k <= 0.0:
         return q, np.asarray(outline_sigma, dtype=float)
-    alpha = np.arcsin(np.clip(q / math.sqrt(1.0 + k * k), 0.0, 1.0)) - math.atan(k)
-    rho = np.sin(np.clip(alpha, 0.0, None))
+    rho = np.clip((q - k) / (1.0 - k), 0.0, 1.0)
     k_sigma = k * math.hypot(params.tyre_width_sigma / params.tyre_width,
                              params.radius_sigma / params.radius_mean)
-    across = np.sqrt(np.maximum(1.0 - rho ** 2, 0.0))
-    # d rho (1 - k rho / sqrt(1 - rho^2)) = dq - sqrt(1 - rho^2) dk; the slope flattens only
-    # for a wheel seen almost exactly side-on (rho > 0.99), where the ratio says little anyway.
-    slope = np.maximum(1.0 - k * rho / np.maximum(across, 1e-6), 0.5)
-    sigma = np.hypot(outline_sigma, across * k_sigma) / slope
+    sigma = np.hypot(outline_sigma, (1.0 - rho) * k_sigma) / (1.0 - k)
     return rho, sigma
 
 
 def _mid_plane_shape(q_plane: np.ndarray, rel_sigma: np.ndarray, params: WheelGeometryParams
                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The tyre outline's quadratic forms (N, 2, 2) on the plane across the line of sight ->
-    the mid-plane circle's semi-major, |n . d| and its std, and the major axis direction (N, 2).
-    rel_sigma: pixel noise / semi-major of each ellipse.
-
-    The tread sweeps the circle along n's projection, which is perpendicular to the major axis
-    n x d: the outline keeps the circle's axes and the major's length, and the minor gains the
-    tread (mid_plane_axis_ratio takes it out). Seen almost from the side the swept minor can
-    outgrow the major (the tread makes the outline of a ratio-0.99 circle round): taking the
-    longer axis as the major then errs by at most sqrt(1 + k^2) - 1, 0.2 % of the size."""
+    the tyre circle's semi-major, |n . d| and its std, and the major axis direction (N, 2).
+    rel_sigma: pixel noise / semi-major of each ellipse. The outline's major is the tyre's
+    outer diameter in every view; the tread's share is in the minor (mid_plane_axis_ratio)."""
     evals, evecs = np.linalg.eigh(q_plane)  # ascending: the smallest belongs to the major axis
     evals = np.maximum(evals, 1e-300)
     s_major = 1.0 / np.sqrt(evals[:, 0])

@@ -39,7 +39,7 @@ class WheelCircle:
     contour: np.ndarray
     e1: np.ndarray | None = None  # in-plane axes: e1 horizontal along the wheel, e2 "up"
     e2: np.ndarray | None = None
-    tread_width: float = 0.0  # m: the tyre's width; its outline is the circle swept over it
+    tread_width: float = 0.0  # m: the tyre's width (a round cross-section: a torus)
 
 
 def _shade(color: tuple[int, int, int], factor: float) -> tuple[int, int, int]:
@@ -77,7 +77,7 @@ def wheel_circles(spec: BicycleSpec, pose: BicyclePose, index: int = 0,
 
     Their images are the ground-truth ellipses: CameraModel.project_tyre(center, normal, radius,
     tread_width), the tyre's outline (a tyre's cross-section is about round: tread width =
-    tyre height).
+    tyre height, the tyre a torus).
     """
     R = spec.wheel_diameter / 2
     rot = _frame_rotation(pose)
@@ -158,10 +158,12 @@ def bicycle_primitives(spec: BicycleSpec, pose: BicyclePose, index: int, light: 
                 prims.append(Primitive('tube', [np.stack([center, b])], rim_col, SPOKE,
                                        radius=0.02, group=wi, order=0))
         prims.append(Primitive('poly', [inner, rim_in], rim_col, RIM, group=wi, order=1))
-        # The tyre is a ring swept over its tread width: seen edge-on, a band, not a line.
-        sweep = 0.5 * wheel.tread_width * wheel.normal
-        prims.append(Primitive('poly', [outer, inner], tyre_col, TYRE, wheel_key=key, group=wi,
-                               order=2, sweep=sweep))
+        # The tyre is a round tube (a torus) of the tread's width: seen edge-on, a band with
+        # round ends, not a line; from the side its outer circle.
+        tube = 0.5 * wheel.tread_width
+        centre_line = circle_points(center, e1, e2, R - tube, circle_points_n)
+        prims.append(Primitive('poly', [centre_line], tyre_col, TYRE, wheel_key=key, group=wi,
+                               order=2, tube_radius=tube))
         if spec.sidewall_color is not None:  # tan or reflective sidewall band inside the tread
             band_out = circle_points(center, e1, e2, R - 0.35 * spec.tyre_height, circle_points_n)
             band_in = circle_points(center, e1, e2, R - 0.9 * spec.tyre_height, circle_points_n)

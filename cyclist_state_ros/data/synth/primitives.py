@@ -39,9 +39,10 @@ class Primitive:
     group: int | None = None
     order: int = 0
     holes: bool = True  # poly: contours after the first are holes (else all are outlines)
-    # poly: half the extent (3D vector, m) the contours are swept over, both ways (a tyre's
-    # tread): the outline becomes the convex hull of both ends, each hole their intersection.
-    sweep: np.ndarray | None = None
+    # poly: the radius (m) of a round tube run along its one contour (a tyre's tread): drawn
+    # is the contour grown by the tube's image radius, with the contour shrunk by it as the
+    # opening when anything is left of it (a torus seen edge-on is a band without one).
+    tube_radius: float = 0.0
 
 
 @dataclass
@@ -151,8 +152,8 @@ def project_primitive(camera: CameraModel, prim: Primitive, owner: int = -1) -> 
                          float(pc[0, 2]),
                          (uv[0] - r_px, uv[1] - r_px, uv[0] + r_px, uv[1] + r_px),
                          prim.wheel_key, owner, prim.group, prim.order)
-    if prim.kind == 'poly' and prim.sweep is not None:
-        return _project_swept(camera, prim, owner)
+    if prim.kind == 'poly' and prim.tube_radius > 0.0:
+        return _project_tube(camera, prim, owner)
     contours, depths = [], []
     width_px = 0.0
     for pts in prim.points:
@@ -271,25 +272,46 @@ def circle_points(center: np.ndarray, e1: np.ndarray, e2: np.ndarray, radius: fl
     return center + radius * (np.cos(t)[:, None] * e1 + np.sin(t)[:, None] * e2)
 
 
-def _project_swept(camera: CameraModel, prim: Primitive, owner: int) -> Projected | None:
-    """A convex outline (and convex holes) swept along prim.sweep: the outline's image is the
-    hull of its two swept ends, a hole's the intersection of its ends (what stays open)."""
-    ends = []
-    for k in (-1.0, 1.0):
-        moved = replace(prim, points=[p + k * prim.sweep for p in prim.points], sweep=None)
-        proj = project_primitive(camera, moved, owner)
-        if proj is None or len(proj.contours) != len(prim.points):
-            return project_primitive(camera, replace(prim, sweep=None), owner)
-        ends.append(proj)
-    a, b = ends
-    outline = cv2.convexHull(np.concatenate([a.contours[0], b.contours[0]]).astype(np.float32))
-    contours = [outline.reshape(-1, 2).astype(float)]
-    for ha, hb in zip(a.contours[1:], b.contours[1:]):
-        area, hole = cv2.intersectConvexConvex(ha.astype(np.float32), hb.astype(np.float32))
-        if area > 0 and hole is not None and len(hole) >= 3:
-            contours.append(hole.reshape(-1, 2).astype(float))
-    allp = contours[0]
-    bbox = (float(allp[:, 0].min()), float(allp[:, 1].min()), float(allp[:, 0].max()),
-            float(allp[:, 1].max()))
-    return Projected('poly', contours, prim.color, prim.part, 0.0, 0.5 * (a.depth + b.depth),
-                     bbox, prim.wheel_key, owner, prim.group, prim.order, prim.holes)
+def grown_contour(c: np.ndarray, radius: float, step: float = np.radians(10.0)) -> np.ndarray:
+    """A closed convex contour grown by `radius` px with round corners (its Minkowski sum with
+    a disc): each vertex becomes an arc between its two edges' outward normals, so the sharp
+    tips of a thin ellipse's polygon end round, as a torus's outline does."""
+    if len(c) < 3 or radius <= 0.0:
+        return c
+    sign = 1.0 if _signed_area(c) > 0 else -1.0  # y down: positive area runs clockwise
+    edges = np.roll(c, -1, axis=0) - c
+    # Outward normal of each edge (i -> i + 1), for either winding.
+    normals = sign * np.stack([edges[:, 1], -edges[:, 0]], axis=1)
+    normals /= np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-12)
+    out = []
+    for i in range(len(c)):
+        n0, n1 = normals[i - 1], normals[i]
+        a0 = np.arctan2(n0[1], n0[0])
+        turn = np.arctan2(n0[0] * n1[1] - n0[1] * n1[0], n0 @ n1)
+        k = max(1, int(np.ceil(abs(turn) / step)))
+        angles = a0 + turn * np.linspace(0.0, 1.0, k + 1)
+        out.append(c[i] + radius * np.stack([np.cos(angles), np.sin(angles)], axis=1))
+    return np.concatenate(out)
+
+
+def _project_tube(camera: CameraModel, prim: Primitive, owner: int) -> Projected | None:
+    """A round tube along a closed convex contour (a torus): outline = the projected contour
+    grown by the tube's image radius at the contour's mean depth, opening = it shrunk by that
+    radius (none when that would turn it inside out)."""
+    proj = project_primitive(camera, replace(prim, tube_radius=0.0), owner)
+    if proj is None or len(proj.contours) != 1:
+        return proj
+    centre_line = proj.contours[0]
+    r_px = 0.5 * (camera.fx + camera.fy) * prim.tube_radius / proj.depth
+    outline = grown_contour(centre_line, r_px)
+    contours = [outline]
+    opening = offset_contour(centre_line, r_px)
+    area, area_line = _signed_area(opening), _signed_area(centre_line)
+    if area * area_line > 0 and abs(area) > 1.0 and all(
+            cv2.pointPolygonTest(centre_line.astype(np.float32), (float(x), float(y)), False) > 0
+            for x, y in opening[::max(1, len(opening) // 16)]):
+        contours.append(opening)
+    bbox = (float(outline[:, 0].min()), float(outline[:, 1].min()), float(outline[:, 0].max()),
+            float(outline[:, 1].max()))
+    return Projected('poly', contours, prim.color, prim.part, 0.0, proj.depth, bbox,
+                     prim.wheel_key, owner, prim.group, prim.order, prim.holes)
