@@ -1102,9 +1102,9 @@ def _stretch_to_box(row: np.ndarray, box: np.ndarray) -> tuple[np.ndarray, float
 def _band_extents(row: np.ndarray, e: _Edges) -> np.ndarray:
     """A thin pick (axis ratio < BAND_MAX_RATIO) set to the extents of the band it sits on.
 
-    An edge-on tyre's outline is its thin mid-plane ellipse swept over the tread: a band with
-    nearly straight sides and rounded ends, whose ellipse (what geometry and labels mean) has
-    the band's half width across and its half length along. A least-squares ellipse through
+    An edge-on tyre's outline is its thin mid-plane ellipse grown by the tread's half width: a
+    band with nearly straight sides and round ends, whose ellipse (what geometry and labels
+    mean) has the band's half width across and its half length along. A least-squares ellipse through
     the straight sides comes out too long. Where the sides are that straight (as wide at half
     the length as at the centre, unlike an ellipse), the minor axis and centre line come from
     the sides' edges (median offsets across, within the middle half) and each end from the
@@ -1129,7 +1129,7 @@ def _band_extents(row: np.ndarray, e: _Edges) -> np.ndarray:
     v_hi, v_lo = float(np.median(v[upper])), float(np.median(v[lower]))
     new_b, v0 = 0.5 * (v_hi - v_lo), 0.5 * (v_hi + v_lo)
     # Band or ellipse? A flat circle's ellipse narrows to 0.85 of its width at 0.53 a from
-    # the centre (the least-squares fit is right there); a swept tyre's straight sides keep it
+    # the centre (the least-squares fit is right there); an edge-on tyre's straight sides keep it
     # (the fit's a is long on a band, so the shoulder is looked for well inside it).
     across = np.abs(v - v0)
     centre = side & (np.abs(u) < 0.25 * a)

@@ -7,8 +7,8 @@ white balance, gamma, motion blur, defocus, vignetting, sensor noise, JPEG artef
 
 Ground truth from the same geometry (cyclist_wheel_circles gives the 3D wheel circles without
 rendering):
-- each wheel's ellipse is CameraModel.project_tyre of the tyre's outer 3D circle swept over its
-  tread width (the outline drawn: an edge-on tyre is a band), exactly along its axes;
+- each wheel's ellipse is CameraModel.project_tyre of the tyre, a torus of the tread's width
+  round its outer 3D circle (the outline drawn: an edge-on tyre is a band);
 - visible_fraction is the fraction (by image arc length) of that outer contour inside the image and
   not covered by anything drawn later: other cyclists, static objects, moving cars, the ego's
   bonnet, and the cyclist's own rider, frame tubes, mudguards, cranks and other wheel (only the
