@@ -15,7 +15,7 @@ from cyclist_state_ros.core.wheel_geometry import (WheelGeometryParams, lean_fro
                                                    wrap_angle)
 
 CAM = tdcb_default_camera(1024, 512)
-TREAD = 0.045  # m: the tyres' width, as the renderer draws them (the outline is swept over it)
+TREAD = 0.045  # m: the tyres' width (the outline: a torus of that cross-section, as drawn)
 # Exact priors (one diameter, one tread width) so the estimates have no prior error either.
 EXACT = WheelGeometryParams(wheel_diameter_min=0.7, wheel_diameter_max=0.7, tyre_width=TREAD,
                             tyre_width_sigma=0.0)
@@ -66,7 +66,8 @@ def test_the_tread_is_taken_out_of_an_edge_on_wheels_axis_ratio(x, y, heading):
                                                              - heading))))
     assert errors['tread'] < 0.3
     assert errors['flat'] > 2.0
-    # A flat circle's ellipse is no longer read right with a tread prior: the prior matters.
+    # The outline is fatter than the tyre circle's own ellipse: read without the tread prior it
+    # turns the wheel farther from edge-on.
     e_flat = wheel(x, y, heading, tread=0.0)
     assert wheels_on_ground([e_flat], CAM, flat).delta[0] < wheels_on_ground([e], CAM, flat).delta[0]
 
@@ -245,3 +246,12 @@ def test_tyre_outline_is_a_torus_of_the_treads_width():
     mid, outline = CAM.project_circle(c, side, r), CAM.project_tyre(c, side, r, TREAD)
     assert outline.semi_major == pytest.approx(mid.semi_major, rel=0.005)
     assert outline.semi_minor == pytest.approx(mid.semi_minor, rel=0.005)
+
+
+def test_a_tread_as_wide_as_the_tyre_is_refused():
+    """No tube circle is left (radius - tread / 2 <= 0): an error, not a singular homography."""
+    c, n = np.array([20.0, 1.0, 0.35]), np.array([1.0, 0.0, 0.0])
+    for tread in (0.7, 0.9):
+        with pytest.raises(ValueError):
+            CAM.project_tyre(c, n, 0.35, tread)
+    assert CAM.project_tyre(c, n, 0.35, 0.69) is not None

@@ -130,7 +130,8 @@ class CameraModel:
         """Image ellipse of a tyre's outline, as a labeller draws it round the wheel: a tyre of
         outer `radius` with a round cross-section tread_width (m) across, i.e. a torus whose
         tube (radius tread_width / 2) runs round the circle of radius - tread_width / 2.
-        tread_width 0 gives project_circle exactly.
+        tread_width 0 gives project_circle exactly; tread_width >= 2 radius (no tube circle
+        left) is a ValueError.
 
         The outline is that circle's ellipse grown by the tube's image radius all round (the
         envelope of the tube's spheres, at the wheel centre's depth): seen from the side the
@@ -138,6 +139,9 @@ class CameraModel:
         wheel_geometry takes the tread out again for the heading."""
         if tread_width <= 0.0:
             return self.project_circle(center, normal, radius)
+        if tread_width >= 2.0 * radius:
+            raise ValueError(f'tread_width {tread_width} must be less than the tyre diameter '
+                             f'{2.0 * radius}')
         tube = 0.5 * tread_width
         mid = self.project_circle(center, normal, radius - tube)
         if mid is None:

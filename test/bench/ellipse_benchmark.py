@@ -158,8 +158,9 @@ def _renderer_crops(rng: np.random.Generator, count: int, synth_root: Path | Non
     """Wheels of `cyclist-state synth` sequences (ground truth via data/groundtruth.py): boxes are
     the exact ellipse's bounds + 6 % margin + up to 8 % jitter per side, like a detector's.
     Skipped, as outside the issue's range: wheels less than `min_visible` visible (occlusion,
-    image border), under 16 px tall, or more edge-on than `min_axis_ratio` (the renderer draws a
-    tyre as a flat ring, so at ratio 0.03 it is a 1-2 px line). The renderer's visible_fraction
+    image border), under 16 px tall, or more edge-on than `min_axis_ratio` (the axis ratio of
+    the ground-truth outline; the renderer's tyres are tori, so an edge-on one is a band the
+    tread's image width wide, a few px at most). The renderer's visible_fraction
     does not count the wheel's own rider, so rear wheels seen from behind may be mostly hidden.
     `sequences` (an fnmatch pattern on the sequence name, e.g. '*-s1??') picks a split, such as
     one synth seed's sequences for tuning and another's as held-out."""
