@@ -255,3 +255,10 @@ def test_a_tread_as_wide_as_the_tyre_is_refused():
         with pytest.raises(ValueError):
             CAM.project_tyre(c, n, 0.35, tread)
     assert CAM.project_tyre(c, n, 0.35, 0.69) is not None
+
+
+def test_a_tyre_width_not_below_the_wheel_diameter_is_refused():
+    """k = tyre_width / (2 r) >= 1 would flip the tread correction's sign."""
+    with pytest.raises(ValueError):
+        WheelGeometryParams(wheel_diameter_min=0.2, wheel_diameter_max=0.3, tyre_width=0.2)
+    WheelGeometryParams(wheel_diameter_min=0.3, wheel_diameter_max=1.0, tyre_width=0.15)

@@ -71,6 +71,10 @@ class WheelGeometryParams:
         if self.tyre_width < 0 or self.tyre_width_sigma < 0:
             raise ValueError('tyre_width and tyre_width_sigma must be >= 0, got '
                              f'{self.tyre_width}, {self.tyre_width_sigma}')
+        if self.tyre_width >= self.wheel_diameter_min:
+            # k = tyre_width / (2 r) must stay below 1 (mid_plane_axis_ratio divides by 1 - k).
+            raise ValueError(f'tyre_width {self.tyre_width} must be less than '
+                             f'wheel_diameter_min {self.wheel_diameter_min}')
 
     @property
     def radius_mean(self) -> float:
