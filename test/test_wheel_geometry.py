@@ -82,7 +82,8 @@ def test_tread_prior_spread_widens_the_axis_ratio_std():
 
 
 def test_covariance_is_honest_under_pixel_noise():
-    """Monte Carlo: the fused ground point's error matches its claimed covariance (NEES ~ 2)."""
+    """Monte Carlo: the fused ground point's error is within its claimed covariance (NEES about
+    1, where an exact one would give 2: the size prior's error is inflated on purpose)."""
     rng = np.random.default_rng(1)
     params = WheelGeometryParams(ellipse_noise_px=1.0, pitch_sigma=0.0)
     truth = np.array([18.0, -2.0])
