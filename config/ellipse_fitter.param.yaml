@@ -17,7 +17,7 @@
       min_arc_length: 8                # shortest arc kept (working px) [3, 200]
       max_arc_residual: 1.2            # largest RMS distance of an arc from its ellipse (px) [0.3, 5]
       min_support: 0.45                # least perimeter fraction backed by edges; below = no ellipse [0.05, 1]
-      min_axis_ratio: 0.05             # smallest semi-minor / semi-major (a tyre edge-on: tread / diameter, ~0.06) [0.02, 1]
+      min_axis_ratio: 0.05             # smallest semi-minor / semi-major (a tyre edge-on: tread / diameter, 0.04-0.12) [0.02, 1]
       max_residual: 1.5                # largest RMS distance of the backing edge pixels (px) [0.05, 5]
       work_size: 96                    # box longer side resized to this (px) [32, 512]
       box_margin: 0.2                  # fraction of the box added on each side [0, 1]

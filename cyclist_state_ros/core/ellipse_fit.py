@@ -165,7 +165,7 @@ class EllipseFitParams:
     min_support: float = 0.45
     """Ellipses less supported than this are rejected; in box mode: 'no good ellipse'."""
     min_axis_ratio: float = 0.05
-    """Smallest semi-minor / semi-major accepted (a tyre edge-on: tread / diameter, ~0.06)."""
+    """Smallest semi-minor / semi-major accepted (a tyre edge-on: tread / diameter, 0.04-0.12)."""
     max_residual: float = 1.5
     """Largest RMS distance (px of the working image, sub-pixel edges) of an ellipse's backing
     edge pixels from it; box mode refines with 1.5 px tolerance, so 1.5 leaves it off there."""
@@ -225,7 +225,7 @@ _PARAM_DOCS = {
     'min_arc_length': 'arcs with fewer edge pixels are dropped (working-image px)',
     'max_arc_residual': 'largest RMS distance (px) of an arc from its candidate ellipse',
     'min_support': 'smallest fraction of the perimeter backed by edges; below: no good ellipse',
-    'min_axis_ratio': 'smallest semi-minor / semi-major accepted (edge-on tyre ~0.06)',
+    'min_axis_ratio': 'smallest semi-minor / semi-major accepted (edge-on tyre 0.04-0.12)',
     'max_residual': 'largest RMS distance (px) of the edge pixels backing an ellipse from it',
     'work_size': 'box mode: crop longer side resized to this many px (small crops upscaled)',
     'box_margin': 'box mode: fraction of the box size added on each side',
