@@ -362,6 +362,27 @@ def test_a_heading_change_the_lean_does_not_show_is_not_carried():
     assert observed_turn_rate(track, params)[0] == pytest.approx(0.5)
 
 
+def test_a_turning_filters_own_turn_within_the_weave_is_dropped():
+    """The particle filter's turn state follows a weaving rider's swings: a turn rate inside the
+    weave, or beyond what the lean shows, is replaced by none; a turn the lean shows is kept."""
+    from types import SimpleNamespace
+    from cyclist_state_ros.core.collision import observed_turn_rate
+    from cyclist_state_ros.core.tracking import LeanTurn
+
+    def track(own: float, lean: LeanTurn):
+        motion = SimpleNamespace(omega=np.array([own]))
+        return SimpleNamespace(filter=SimpleNamespace(mean_motion=lambda: motion),
+                               lean_turn_rate=lambda *_: lean)
+    params = CollisionParams()
+    weaving = LeanTurn(omega=0.0, sigma=0.05, weave=0.2, weave_frames=15)  # gate 0.4 rad/s
+    assert observed_turn_rate(track(0.3, weaving), params) == (0.0, 0.0, True)
+    assert observed_turn_rate(track(0.6, weaving), params) == (0.0, 0.0, True)  # lean shows 0
+    turning = LeanTurn(omega=0.3, sigma=0.2, weave=0.1, weave_frames=15)  # not clear alone
+    assert observed_turn_rate(track(0.6, turning), params) == (0.0, 0.0, False)
+    young = LeanTurn(omega=0.0, sigma=0.05, weave=0.2, weave_frames=3)  # weave not yet seen
+    assert observed_turn_rate(track(0.3, young), params) == (0.0, 0.0, False)
+
+
 @pytest.mark.parametrize('min_lead', [1.0, 1.5])
 def test_lead_counts_per_role_count_each_cyclist_once(min_lead):
     from cyclist_state_ros.core.collision_metrics import SequenceResult, summarize

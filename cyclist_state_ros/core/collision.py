@@ -161,7 +161,9 @@ def observed_turn_rate(track: Track, params: CollisionParams) -> tuple[float, fl
     The lean's yaw rate (use_lean_turn_rate), where it stands out from the rider's weave (seen
     over at least lean_weave_frames) and its noise, for any filter; a constant-velocity filter
     (no turn state) otherwise gets the recent heading change (use_observed_turn_rate) when it is
-    as clear and the lean, where seen, shows it too. Either fades with turn_decay_s.
+    as clear and the lean, where seen, shows it too. Either fades with turn_decay_s. A turning
+    filter's own turn rate is dropped (0, replacing it) by the same rules: when it is within the
+    rider's weave or the lean shows less turn.
     """
     lean = (track.lean_turn_rate(params.lean_window, params.lean_weave_window)
             if params.use_lean_turn_rate else LeanTurn())
@@ -189,6 +191,14 @@ def observed_turn_rate(track: Track, params: CollisionParams) -> tuple[float, fl
                       < abs(w_mean) - params.turn_significance * math.hypot(lean.sigma, w_sigma))
         if clear(w_mean, w_sigma) and not lean_lower:
             return clipped(w_mean), w_sigma, False
+    if not cv and lean.weave_frames >= params.lean_weave_frames:
+        # A turning filter's own turn rate follows a weave's swings: within the weave, or more
+        # than the lean shows, it is not a turn (the heading slope's rules above).
+        w_own = float(track.filter.mean_motion().omega[0])
+        lean_lower = (math.copysign(1.0, w_own) * lean.omega
+                      < abs(w_own) - params.turn_significance * lean.sigma)
+        if abs(w_own) < gate or lean_lower:
+            return 0.0, 0.0, True
     return 0.0, 0.0, False
 
 
