@@ -124,7 +124,6 @@ class CameraModel:
         conic = hinv.T @ np.diag([1.0, 1.0, -1.0]) @ hinv
         return ellipse_from_conic(conic)
 
-
     def project_tyre(self, center: np.ndarray, normal: np.ndarray, radius: float,
                      tread_width: float) -> Ellipse | None:
         """Image ellipse of a tyre's outline, as a labeller draws it round the wheel: a tyre of
@@ -150,6 +149,7 @@ class CameraModel:
         grow = 0.5 * (self.fx + self.fy) * tube / depth
         return Ellipse(mid.center_x, mid.center_y, mid.semi_major + grow, mid.semi_minor + grow,
                        mid.angle)
+
 
 def tdcb_default_camera(width: int = 2048, height: int = 1024) -> CameraModel:
     """A camera like TDCB's (Daimler stereo rig, left camera), scaled to width x height."""

@@ -179,25 +179,25 @@ def observed_turn_rate(track: Track, params: CollisionParams) -> tuple[float, fl
 
     def clipped(w: float) -> float:
         return float(np.clip(w, -params.max_observed_turn_rate, params.max_observed_turn_rate))
+
+    def lean_shows_less(w: float, sigma: float) -> bool:
+        # A turn rate the lean, seen this frame, does not show is over (a swing of the weave)
+        # or was never a turn (a new track's velocity settling).
+        return (math.copysign(1.0, w) * lean.omega
+                < abs(w) - params.turn_significance * math.hypot(lean.sigma, sigma))
     cv = isinstance(track.filter, ConstantVelocityKalman)
     if lean.weave_frames >= params.lean_weave_frames and clear(lean.omega, lean.sigma):
         # The lean is the yaw rate now; the heading's slope lags a turn's start.
         return clipped(lean.omega), lean.sigma, not cv
     if cv and params.use_observed_turn_rate:
         w_mean, w_sigma = track.turn_rate(params.turn_window)
-        # A heading change the lean does not show is over (a swing of the weave) or was never
-        # a turn (a new track's velocity settling).
-        lean_lower = (math.copysign(1.0, w_mean) * lean.omega
-                      < abs(w_mean) - params.turn_significance * math.hypot(lean.sigma, w_sigma))
-        if clear(w_mean, w_sigma) and not lean_lower:
+        if clear(w_mean, w_sigma) and not lean_shows_less(w_mean, w_sigma):
             return clipped(w_mean), w_sigma, False
     if not cv and lean.weave_frames >= params.lean_weave_frames:
         # A turning filter's own turn rate follows a weave's swings: within the weave, or more
         # than the lean shows, it is not a turn (the heading slope's rules above).
         w_own = float(track.filter.mean_motion().omega[0])
-        lean_lower = (math.copysign(1.0, w_own) * lean.omega
-                      < abs(w_own) - params.turn_significance * lean.sigma)
-        if abs(w_own) < gate or lean_lower:
+        if abs(w_own) < gate or lean_shows_less(w_own, 0.0):
             return 0.0, 0.0, True
     return 0.0, 0.0, False
 

@@ -1104,8 +1104,8 @@ def _band_extents(row: np.ndarray, e: _Edges) -> np.ndarray:
 
     An edge-on tyre's outline is its thin mid-plane ellipse grown by the tread's half width: a
     band with nearly straight sides and round ends, whose ellipse (what geometry and labels
-    mean) has the band's half width across and its half length along. A least-squares ellipse through
-    the straight sides comes out too long. Where the sides are that straight (as wide at half
+    mean) has the band's half width across and its half length along. A least-squares ellipse
+    through the straight sides comes out too long. Where the sides are that straight (as wide at half
     the length as at the centre, unlike an ellipse), the minor axis and centre line come from
     the sides' edges (median offsets across, within the middle half) and each end from the
     strongest step along the axis near the fitted tip; an end not found (lost in the wheel's
@@ -1122,19 +1122,20 @@ def _band_extents(row: np.ndarray, e: _Edges) -> np.ndarray:
     gv = -sa * grads[:, 0] + ca * grads[:, 1]
     gn = np.hypot(gu, gv) + 1e-12
     reach = max(1.5, BAND_SIDE_REACH * b)  # px of the working image
-    side = (np.abs(u) < 0.5 * a) & (np.abs(np.abs(v) - b) < reach) & (np.abs(gv) > 0.8 * gn)
+    across_axis = np.abs(gv) > 0.8 * gn  # edges of the sides, not of the ends
+    side = (np.abs(u) < 0.5 * a) & (np.abs(np.abs(v) - b) < reach) & across_axis
     upper, lower = side & (v > 0), side & (v < 0)
     if upper.sum() < BAND_MIN_SIDE_PIXELS or lower.sum() < BAND_MIN_SIDE_PIXELS:
         return row
     v_hi, v_lo = float(np.median(v[upper])), float(np.median(v[lower]))
     new_b, v0 = 0.5 * (v_hi - v_lo), 0.5 * (v_hi + v_lo)
     # Band or ellipse? A flat circle's ellipse narrows to 0.85 of its width at 0.53 a from
-    # the centre (the least-squares fit is right there); an edge-on tyre's straight sides keep it
-    # (the fit's a is long on a band, so the shoulder is looked for well inside it).
+    # the centre (the least-squares fit is right there); an edge-on tyre's straight sides keep
+    # it (the fit's a is long on a band, so the shoulder is looked for well inside it).
     across = np.abs(v - v0)
     centre = side & (np.abs(u) < 0.25 * a)
     shoulder = ((np.abs(u) > 0.45 * a) & (np.abs(u) < 0.6 * a)
-                & (np.abs(across - b) < reach) & (np.abs(gv) > 0.8 * gn))
+                & (np.abs(across - b) < reach) & across_axis)
     if centre.sum() < 3 or shoulder.sum() < 3:
         return row
     if np.median(across[shoulder]) < BAND_MIN_FLATNESS * np.median(across[centre]):

@@ -779,6 +779,12 @@ def make_filter(meas: CyclistMeasurement, params: FilterParams,
     return CoordinatedTurnParticle(meas, params, rng)
 
 
+def _inverse_variance_mean(values: np.ndarray, sigmas: np.ndarray) -> tuple[float, float]:
+    """Inverse-variance weighted mean of independent estimates and its std."""
+    w = 1.0 / np.asarray(sigmas, dtype=float) ** 2
+    return float(w @ np.asarray(values, dtype=float) / w.sum()), 1.0 / math.sqrt(float(w.sum()))
+
+
 @dataclass(frozen=True)
 class LeanTurn:
     """A track's yaw rate from the bicycle's lean (rad/s; std inf without a lean this frame) and
@@ -848,9 +854,7 @@ class Track:
         ok = np.isfinite(lean) & np.isfinite(sigma)
         if not ok.any():
             return
-        w = 1.0 / sigma[ok] ** 2
-        phi = float(w @ lean[ok] / w.sum())
-        phi_sigma = 1.0 / math.sqrt(float(w.sum()))
+        phi, phi_sigma = _inverse_variance_mean(lean[ok], sigma[ok])
         omega = GRAVITY * math.tan(phi) / speed
         omega_sigma = GRAVITY * phi_sigma / (math.cos(phi) ** 2 * speed)
         self.lean_history.append((time, omega, omega_sigma))
@@ -862,9 +866,7 @@ class Track:
             return LeanTurn()
         hist = np.array(self.lean_history)
         omegas, sigmas = hist[:, 1], hist[:, 2]
-        w = 1.0 / sigmas[-window:] ** 2
-        omega = float(w @ omegas[-window:] / w.sum())
-        sigma = 1.0 / math.sqrt(float(w.sum()))
+        omega, sigma = _inverse_variance_mean(omegas[-window:], sigmas[-window:])
         # A turn is a run of leans to one side: its own yaw rates are not the weave. A weave's
         # run is the current half swing, with the swings the other way before it.
         along = (np.sign(omegas) == math.copysign(1.0, omega)) & (np.abs(omegas) > sigmas)

@@ -135,7 +135,6 @@ def bicycle_primitives(spec: BicycleSpec, pose: BicyclePose, index: int, light: 
     rim_col = _shade(spec.rim_color, light)
     for wi, wheel in enumerate(wheel_circles(spec, pose, index, circle_points_n)):
         center, e1, e2 = wheel.center, wheel.e1, wheel.e2
-        outer = wheel.contour
         inner = circle_points(center, e1, e2, R - spec.tyre_height, circle_points_n)
         rim_in = circle_points(center, e1, e2, R - spec.tyre_height - spec.rim_depth,
                                circle_points_n)
