@@ -74,14 +74,15 @@ def ellipses_to_msg(header: Header, ellipses: Iterable[WheelEllipse]) -> WheelEl
                                   semi_minor=float(e.ellipse.semi_minor),
                                   angle=float(e.ellipse.angle), support=float(e.support),
                                   residual=float(e.residual),
-                                  detection_index=int(e.detection_index), wheel=int(e.wheel))
+                                  detection_index=int(e.detection_index), wheel=int(e.wheel),
+                                  cyclist_index=int(e.cyclist_index))
                   for e in ellipses])
 
 
 def msg_to_ellipses(msg: WheelEllipseArray) -> list[WheelEllipse]:
     # Ellipse() normalises axes and angle, so a message with a > b swapped still reads right.
     return [WheelEllipse(Ellipse(e.center_x, e.center_y, e.semi_major, e.semi_minor, e.angle),
-                         e.support, e.residual, e.detection_index, e.wheel)
+                         e.support, e.residual, e.detection_index, e.wheel, e.cyclist_index)
             for e in msg.ellipses]
 
 

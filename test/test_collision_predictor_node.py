@@ -66,7 +66,7 @@ def test_node_tracks_warns_and_handles_bad_input():
                 if info:
                     info_pub.publish(conversions.camera_to_camera_info(scene.camera, header))
                 ell_pub.publish(conversions.ellipses_to_msg(
-                    header, [WheelEllipse(e, 1.0, 0.0, i, int(lab))
+                    header, [WheelEllipse(e, 1.0, 0.0, i, int(lab), cyclist_index=0)
                              for i, (e, lab) in enumerate(zip(ellipses, labels))]))
 
             # No CameraInfo yet: dropped (the node says so). Then every frame with its info.

@@ -120,9 +120,11 @@ def test_bad_boxes_and_images():
 def test_several_boxes_keep_their_index():
     w = wheel(10, size=90, axis_ratio=0.7, blur_px=0, occluder=False)
     boxes = [WheelDetection(-500, -500, -400, -400, 0.9),     # outside: no ellipse
-             WheelDetection(*w.box, score=0.8, wheel=2)]
+             WheelDetection(*w.box, score=0.8, wheel=2, cyclist_index=3)]
     out = fit_wheel_ellipses(w.image, boxes)
     assert len(out) == 1 and out[0].detection_index == 1
+    assert (out[0].wheel, out[0].cyclist_index) == (2, 3)  # the detection's labels
+    assert fit_wheel_ellipses(w.image, [w.box])[0].cyclist_index == -1  # a bare box: unknown
     assert ellipse_overlap(out[0].ellipse, w.ellipse) >= 0.8
 
 

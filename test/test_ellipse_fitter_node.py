@@ -69,7 +69,7 @@ def test_node_fits_matched_pairs_and_survives_bad_input():
             assert (work.integer_range[0].from_value, work.integer_range[0].to_value) == (32, 512)
             assert slop.floating_point_range[0].to_value == 1.0
 
-            boxes = [WheelDetection(*wheel.box, score=0.9, wheel=WHEEL_REAR),
+            boxes = [WheelDetection(*wheel.box, score=0.9, wheel=WHEEL_REAR, cyclist_index=4),
                      WheelDetection(w + 10, 0, w + 60, 40, 0.5),        # outside the image
                      WheelDetection(30, 30, 31, 31, 0.5),               # 1 x 1
                      WheelDetection(60, 60, 20, 20, 0.5)]               # x_max < x_min
@@ -92,6 +92,7 @@ def test_node_fits_matched_pairs_and_survives_bad_input():
                 fitted = conversions.msg_to_ellipses(out)
                 assert len(fitted) == 1
                 assert fitted[0].detection_index == 0 and fitted[0].wheel == WHEEL_REAR
+                assert fitted[0].cyclist_index == 4  # the detector's grouping, for pairing
                 assert ellipse_overlap(fitted[0].ellipse, wheel.ellipse) >= 0.8
             assert probe.spin_until(lambda: len(overlays) >= 3, 20)
             assert overlays[-1].header.stamp == received[-1].header.stamp

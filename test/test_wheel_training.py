@@ -165,6 +165,33 @@ def test_crop_labels_stay_centred_on_thin_wheels(tmp_path, flip, sigma):
     assert checked >= 5
 
 
+@pytest.mark.parametrize('thin_focus', [0.0, 9.0])
+def test_thin_focus_centres_crops_on_edge_on_wheels(tmp_path, thin_focus):
+    """--thin-focus W makes a crop centre on a near-edge-on wheel 1 + W times as often as on a
+    side-view one (here one of each: 1/2 of the crops without it, 10/11 with W = 9)."""
+    from cyclist_state_ros.training.wheel_data import LabelledImage
+
+    path = tmp_path / 'wide.png'
+    cv2.imwrite(str(path), np.zeros((64, 2048, 3), np.uint8))
+    boxes = np.array([[100.0, 20.0, 140.0, 59.0], [1900.0, 20.0, 1903.0, 59.0]])  # side, edge-on
+    image = LabelledImage(path, 'two', boxes, np.array([WHEEL_FRONT, WHEEL_REAR]),
+                          np.full((2, 2), np.nan), np.ones(2))
+    settings = AugmentSettings(crop_width=128, crop_height=64, reference_width=2048,
+                               sigma_min=1.0, sigma_max=1.0, wheel_focus=1.0, flip=0.0,
+                               thin_focus=thin_focus)
+    sampler = CropSampler([image], settings)
+    rng = np.random.default_rng(3)
+    n = 400
+    # A crop 128 px wide holds one of the two wheels, 1800 px apart.
+    on_thin = 0
+    for _ in range(n):
+        _, labels = sampler.sample(rng)
+        widths = labels.boxes[:, 2] - labels.boxes[:, 0]
+        on_thin += int(len(widths) > 0 and widths.max() < 10)
+    expected = (1 + thin_focus) / (2 + thin_focus)
+    assert abs(on_thin / n - expected) < 0.07, (on_thin / n, expected)
+
+
 def _fixed_batch(images, settings, seed=5):
     sampler = CropSampler(images, settings.augment)
     rng = np.random.default_rng(seed)

@@ -51,7 +51,7 @@ rosbag2_bagfile_information:
       offered_qos_profiles: ''
       serialization_format: cdr
       type: cyclist_state_msgs/msg/WheelEllipseArray
-      type_description_hash: RIHS01_7491f511125391a8328cdec5da9ce6828acdda3f40b718264fe8276c4690a5cc
+      type_description_hash: RIHS01_cea1d53a7cd08de1d3abb54601cf3e42fdf53a406e8736f44b7b9776c903e3f7
   - message_count: 30
     topic_metadata:
       name: /ground_truth/states

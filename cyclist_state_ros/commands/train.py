@@ -47,6 +47,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--band-factor', type=float, default=1.5,
                         help='horizon-band pass scale / base scale in the written config (<= 1: '
                              'no band pass)')
+    parser.add_argument('--thin-focus', type=float, default=0.0, metavar='W',
+                        help='extra weight (>= 0) for near-edge-on wheels when a crop is centred '
+                             'on a wheel (0: every wheel alike)')
     parser.add_argument('--lr', type=float, default=3e-3, help='peak learning rate (AdamW)')
     parser.add_argument('--seed', type=int, default=0)
     parser.add_argument('--val-fraction', type=float, default=0.1,
@@ -78,12 +81,15 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f'--scale-range must satisfy 0.02 <= LO < HI <= 4, got {lo} {hi}')
     if not lo <= args.base_scale <= hi:
         raise ValueError(f'--base-scale {args.base_scale} lies outside --scale-range {lo} {hi}')
+    if not 0.0 <= args.thin_focus <= 100.0:
+        raise ValueError(f'--thin-focus must lie in [0, 100], got {args.thin_focus}')
     settings = TrainSettings(steps=args.steps, batch=args.batch, lr=args.lr, seed=args.seed,
                              threads=args.threads, checkpoint_every=args.checkpoint_every,
                              inference_sigma=args.base_scale, band_factor=args.band_factor,
                              augment=AugmentSettings(crop_width=args.crop[0],
                                                      crop_height=args.crop[1],
-                                                     sigma_min=lo, sigma_max=hi))
+                                                     sigma_min=lo, sigma_max=hi,
+                                                     thin_focus=args.thin_focus))
     n_wheels = sum(im.n_wheels for im in images)
     print(f'training on {len(train_images)} images, validating on {len(val_images)} '
           f'({n_wheels} labelled wheels in all); output {args.out}', file=sys.stderr)

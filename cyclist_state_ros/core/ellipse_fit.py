@@ -1461,9 +1461,10 @@ def fit_wheel_ellipse_detailed(image: np.ndarray, box, params: EllipseFitParams 
     else:
         final = _band_extents(final, e)
     ellipse = _to_ellipse(final, scale, (cx0, cy0))
-    wheel = box.wheel if isinstance(box, WheelDetection) else 0
+    labelled = isinstance(box, WheelDetection)
     result = WheelEllipse(ellipse, float(final_support), float(final_residual / scale),
-                          wheel=wheel)
+                          wheel=box.wheel if labelled else 0,
+                          cyclist_index=box.cyclist_index if labelled else -1)
     return BoxFit(result, '', scored.n_arcs, scored.n_candidates)
 
 

@@ -69,6 +69,7 @@ class WheelEllipse:
     residual: float
     detection_index: int = -1
     wheel: int = WHEEL_UNKNOWN
+    cyclist_index: int = -1  # the detection's group (one cyclist's wheels), -1 unknown
 
 
 @dataclass

@@ -260,18 +260,19 @@ def bag_sequence(bag: Path, source: str, noise_px: float, min_visible: float,
                       if w.support >= min_visible]  # support carries the visible fraction
             ellipses = [noisy_ellipse(w.ellipse, noise_px, rng) for w in wheels]
             labels = np.array([w.wheel for w in wheels], int)
+            groups = None  # as the synthetic truth feed: the predictor pairs the wheels itself
         else:
             if IMAGE_TOPIC not in d:
                 continue
-            ellipses, labels = pipeline(d[IMAGE_TOPIC])
+            ellipses, labels, groups = pipeline(d[IMAGE_TOPIC])
         truth = conversions.msg_to_states(d[GT_STATES_TOPIC])
         for w in conversions.msg_to_warnings(d[GT_COLLISIONS_TOPIC]):
             if math.isfinite(w.time_to_collision) and w.level > 0:
                 collision_times.setdefault(w.cyclist_id, t + w.time_to_collision)
             else:
                 collision_times.setdefault(w.cyclist_id, None)
-        frames.append(EvalFrame(time=t, frame=FrameInput(ellipses, labels), ego_speed=speed,
-                                ego_yaw_rate=yaw_rate, ego_pose=pose,
+        frames.append(EvalFrame(time=t, frame=FrameInput(ellipses, labels, groups),
+                                ego_speed=speed, ego_yaw_rate=yaw_rate, ego_pose=pose,
                                 cyclists=[TrueCyclist(s.id, s.x, s.y, s.heading, s.speed)
                                           for s in truth]))
     if camera is None:
@@ -296,13 +297,12 @@ class _Pipeline:
         self.fit = fit_wheel_ellipses
         self.detector = WheelDetector(weights)  # None: the model shipped in the package
 
-    def __call__(self, image_msg) -> tuple[list[Ellipse], np.ndarray]:
+    def __call__(self, image_msg) -> tuple[list[Ellipse], np.ndarray, np.ndarray]:
         from cyclist_state_ros.nodes.common import image_msg_to_array
         image = image_msg_to_array(image_msg)
         encoding = 'mono8' if image.ndim == 2 else 'bgr8'
         detections = self.detector.detect(image, encoding)
-        fitted = self.fit(image, [(d.x_min, d.y_min, d.x_max, d.y_max) for d in detections],
-                          encoding=encoding)
-        # The fitter copies no label; the detection it came from has it.
-        return ([w.ellipse for w in fitted],
-                np.array([detections[w.detection_index].wheel for w in fitted], int))
+        fitted = self.fit(image, detections, encoding=encoding)
+        # As the graph: labels and groups are the detections' (the fitter copies them).
+        return ([w.ellipse for w in fitted], np.array([w.wheel for w in fitted], int),
+                np.array([w.cyclist_index for w in fitted], int))

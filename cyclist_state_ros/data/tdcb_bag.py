@@ -74,7 +74,7 @@ def truth_wheels(frame: FrameTruth, scale: float) -> tuple[list[WheelDetection],
         index = cyclist_index.get(w.trackid, -1)
         detections.append(WheelDetection(x0, y0, x1, y1, float(w.visible_fraction), w.wheel, index))
         ellipses.append(WheelEllipse(e, float(w.visible_fraction), 0.0, len(detections) - 1,
-                                     w.wheel))
+                                     w.wheel, index))
     return detections, ellipses
 
 

@@ -20,6 +20,8 @@ from __future__ import annotations
 import math
 import time
 
+import numpy as np
+
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo
@@ -133,7 +135,9 @@ class CollisionPredictorNode(Node):
         stamp_s = conversions.stamp_to_ns(msg.header.stamp) * 1e-9
         ego_speed, ego_yaw_rate = self._ego_motion(stamp_s)
         wheels = conversions.msg_to_ellipses(msg)
-        frame = FrameInput([w.ellipse for w in wheels], [w.wheel for w in wheels])
+        # The detector's grouping keeps one cyclist's two wheels together where it can tell.
+        frame = FrameInput([w.ellipse for w in wheels], [w.wheel for w in wheels],
+                           np.array([w.cyclist_index for w in wheels], int))
         step = self.tracker.step(stamp_s, frame, self.camera, ego_speed, ego_yaw_rate)
         for note in step.notes:
             self.get_logger().warning(note)

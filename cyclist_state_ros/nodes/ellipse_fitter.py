@@ -123,6 +123,7 @@ class EllipseFitterNode(Node):
             if fitted is not None:
                 fitted.detection_index = index
                 fitted.wheel = box.wheel
+                fitted.cyclist_index = box.cyclist_index
                 ellipses.append(fitted)
         self.publisher.publish(conversions.ellipses_to_msg(image_msg.header, ellipses))
         if self.get_parameter('debug_image').value:

@@ -193,6 +193,9 @@ class AugmentSettings:
     sigma_max: float = 0.85
     reference_width: int = 2048
     wheel_focus: float = 0.75  # probability a crop is centred near a labelled wheel
+    # Extra weight, when centring on a wheel, for near-edge-on ones (box width < THIN_WHEEL_RATIO
+    # x height): they are a small share of wheels but most of the detector's misses.
+    thin_focus: float = 0.0
     min_visible: float = 0.5  # less visible wheels are ignored (not demanded, not penalised)
     min_height_px: float = 3.0  # input px; smaller wheels are ignored
     flip: float = 0.5
@@ -249,6 +252,18 @@ def _degrade(img: np.ndarray, rng: np.random.Generator, s: AugmentSettings) -> n
     return img
 
 
+THIN_WHEEL_RATIO = 0.35
+
+
+def _focus_wheel(boxes: np.ndarray, thin_focus: float, rng: np.random.Generator) -> int:
+    """Index into boxes of the wheel a crop centres on: uniform, thin boxes weighted 1 + thin_focus."""
+    if thin_focus <= 0.0:
+        return int(rng.integers(len(boxes)))
+    w, h = boxes[:, 2] - boxes[:, 0], boxes[:, 3] - boxes[:, 1]
+    weight = 1.0 + thin_focus * (w < THIN_WHEEL_RATIO * h)
+    return int(rng.choice(len(boxes), p=weight / weight.sum()))
+
+
 @dataclass
 class CropSampler:
     """Draws augmented (RGB crop, CropLabels) pairs from a list of labelled images."""
@@ -272,7 +287,7 @@ class CropSampler:
         win_w, win_h = cw / f, ch / f
         wanted = np.flatnonzero(item.visible >= s.min_visible)
         if len(wanted) and rng.random() < s.wheel_focus:
-            b = item.boxes[wanted[int(rng.integers(len(wanted)))]]
+            b = item.boxes[wanted[_focus_wheel(item.boxes[wanted], s.thin_focus, rng)]]
             cx = (b[0] + b[2]) / 2 + rng.uniform(-0.4, 0.4) * win_w
             cy = (b[1] + b[3]) / 2 + rng.uniform(-0.4, 0.4) * win_h
         else:

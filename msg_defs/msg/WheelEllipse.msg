@@ -8,3 +8,4 @@ float64 support     # fraction of the perimeter backed by edge pixels with consi
 float64 residual    # px, RMS distance of the supporting edge pixels to the ellipse
 int32 detection_index  # index into the WheelDetectionArray it was fitted in; -1 full image
 uint8 wheel         # WheelDetection WHEEL_* constant copied from the detection
+int32 cyclist_index  # the detection's cyclist_index (its group in this frame), -1 unknown

@@ -9,7 +9,7 @@ def sample_messages() -> dict:
     header = conversions.make_header(1_418_000_000_123_456_789, 'camera_optical')
     det = types.WheelDetection(10.5, 20.25, 40.0, 80.0, 0.875, types.WHEEL_REAR, 3)
     ell = types.WheelEllipse(types.Ellipse(25.0, 50.0, 30.0, 12.0, 1.25), 0.75, 0.5, 2,
-                             types.WHEEL_FRONT)
+                             types.WHEEL_FRONT, 3)
     state = types.CyclistState('cyclist-7', 12.0, -3.5, 1.5, 4.0, 1.2, 4.27,
                                covariance=[[float(i * 4 + j) for j in range(4)] for i in range(4)],
                                confidence=0.9)
