@@ -83,6 +83,7 @@ class BagMessage:
     msgtype: str
     log_time_ns: int
     data: bytes
+    schema: bytes = b''  # the message definition the bag was written with
 
     def decode(self):
         from rclpy.serialization import deserialize_message
@@ -91,7 +92,17 @@ class BagMessage:
             return deserialize_message(self.data, cls)
         except Exception as exc:  # rclpy raises a bare RuntimeError-like _rclpy error
             raise BagError(f'topic {self.topic}: cannot decode a {self.msgtype} message at '
-                           f't={self.log_time_ns} ns ({exc})') from None
+                           f't={self.log_time_ns} ns ({exc}){self._definition_note()}') from None
+
+    def _definition_note(self) -> str:
+        # Only an explanation: other recorders may format an identical definition differently.
+        if not self.schema or not self.msgtype.startswith(f'{MSG_PACKAGE}/'):
+            return ''
+        current, _ = typestore().generate_msgdef(self.msgtype, ros_version=2)
+        if self.schema.decode(errors='replace').strip() == current.strip():
+            return ''
+        return (f'; the bag was written with a different {self.msgtype} definition than the '
+                f'installed one: convert or record it again with this version')
 
 
 class BagWriter:
@@ -271,7 +282,8 @@ class BagReader:
                 reader = make_reader(fh)
                 for schema, channel, message in reader.iter_messages(
                         topics=list(wanted) if wanted else None, log_time_order=True):
-                    yield BagMessage(channel.topic, schema.name, message.log_time, message.data)
+                    yield BagMessage(channel.topic, schema.name, message.log_time, message.data,
+                                     schema.data)
             return
         channels: dict[int, Channel] = {}
         schemas: dict[int, Schema] = {}
@@ -285,8 +297,10 @@ class BagReader:
                 ch = channels.get(record.channel_id)
                 if ch is None or (wanted and ch.topic not in wanted):
                     continue
-                name = schemas[ch.schema_id].name if ch.schema_id in schemas else ''
-                pending.append(BagMessage(ch.topic, name, record.log_time, record.data))
+                schema = schemas.get(ch.schema_id)
+                pending.append(BagMessage(ch.topic, schema.name if schema else '',
+                                          record.log_time, record.data,
+                                          schema.data if schema else b''))
         pending.sort(key=lambda m: m.log_time_ns)
         yield from pending
 
