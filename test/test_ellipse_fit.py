@@ -468,3 +468,35 @@ def test_edge_on_tyre_with_tread_is_fitted_to_its_band(heading, lean, monkeypatc
     plain = fit_wheel_ellipse(image, box)
     assert plain is None or (abs(plain.ellipse.semi_major - truth.semi_major)
                              > abs(fitted.ellipse.semi_major - truth.semi_major))
+
+
+def _fill_ellipse(image: np.ndarray, e: Ellipse, value: int, shift: int = 4) -> None:
+    s = 1 << shift
+    cv2.ellipse(image, (int(round((e.center_x + 0.5) * s - 0.5)),
+                        int(round((e.center_y + 0.5) * s - 0.5))),
+                (int(round(e.semi_major * s)), int(round(e.semi_minor * s))),
+                math.degrees(e.angle), 0, 360, value, -1, cv2.LINE_AA, shift)
+
+
+@pytest.mark.parametrize('rim_ratio', [0.05, 0.1])
+def test_thin_rim_grows_to_the_tyre_outline_not_a_scaled_copy(rim_ratio, monkeypatch):
+    """A near-edge-on wheel whose bright rim is the strongest contour and whose dark tyre barely
+    stands out from a dark road: the tyre's outline is the rim's grown by the tyre's height along
+    both axes (a round cross-section), so it is much less thin than the rim. Growing it as a
+    scaled copy keeps the rim's thinness and misses the tyre."""
+    import cyclist_state_ros.core.ellipse_fit as ellipse_fit
+    from cyclist_state_ros.core.ellipse import ellipse_bounding_box
+    rim = Ellipse(100.3, 80.6, 40.0, 40.0 * rim_ratio, 1.45)
+    tyre = Ellipse(100.3, 80.6, 45.0, 40.0 * rim_ratio + 5.0, 1.45)
+    image = np.full((160, 200), 52, np.uint8)
+    _fill_ellipse(image, tyre, 40)
+    _fill_ellipse(image, rim, 200)
+    image = cv2.GaussianBlur(image, (0, 0), 0.8)
+    x0, y0, x1, y1 = ellipse_bounding_box(tyre)
+    bw, bh = x1 - x0, y1 - y0
+    box = (x0 - 0.06 * bw, y0 - 0.06 * bh, x1 + 0.06 * bw, y1 + 0.06 * bh)
+    fitted = fit_wheel_ellipse(image, box)
+    assert fitted is not None and ellipse_overlap(fitted.ellipse, tyre) > 0.83
+    monkeypatch.setattr(ellipse_fit, '_tyre_minor', lambda a_in, b_in, a_out: b_in * a_out / a_in)
+    scaled = fit_wheel_ellipse(image, box)
+    assert scaled is None or ellipse_overlap(scaled.ellipse, tyre) < 0.6

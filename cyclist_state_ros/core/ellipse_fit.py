@@ -101,9 +101,11 @@ OUTER_MIN_RISE = 2.0
 OUTER_MIN_RAYS = 0.4
 # A pick whose bounds span less than this fraction of the box (in both directions) is taken for
 # the rim: a detector's wheel box is tight around the tyre, and bicycle rims are 0.82-0.9 of the
-# tyre's outer radius (renderer: 0.83-0.91). Then concentric copies 1.06-1.45 x larger are tried
-# for the tyre's outer edge; without one, the typical rim / tyre ratio scales it, and its support
-# is multiplied by RIM_INFERRED_SUPPORT.
+# tyre's outer radius (renderer: 0.83-0.91). Then outlines grown by 6-45 % of its semi-major along
+# both axes (_tyre_minor) are tried for the tyre's outer edge; without one, the typical rim / tyre
+# ratio sets the growth, and its support is multiplied by RIM_INFERRED_SUPPORT. Growing both axes
+# alike rather than scaling (renderer crops, tuning: F 0.852 -> 0.863, edge-on 72 -> 77 of 133
+# right; held out 261 -> 262 of 337; own wheel drawer 0.968 -> 0.978).
 RIM_MAX_BOX_FILL = 0.8
 # Up to this fill, a pick that is brighter inside than outside (a rim) is also searched for the
 # tyre's edge, but only an edge found in the image grows it.
@@ -941,7 +943,8 @@ def _outer_tyre_search(row: np.ndarray, e: _Edges, n_rays: int = 72
     of its outward normals, the outer edge is the strongest rise of intensity 1.5 px to 0.4 a px
     out (dark rubber -> background), found on the smoothed image, where Canny often misses it
     (dark tyre on dark road). The ray hits are fitted (direct least squares, one trimming pass);
-    the fit counts if it is concentric with the rim, 3-45 % larger, with >= OUTER_MIN_RAYS of the
+    the fit counts if it is concentric with the rim, 3-45 % larger (semi-minor grown as much as
+    the semi-major, _tyre_minor, within 10 %), with >= OUTER_MIN_RAYS of the
     rays within 1.5 px of it (where the road behind is darker than the tyre there is no rise).
     Returns (geometry, support = that ray fraction x visible, RMS residual).
     """
@@ -1002,7 +1005,7 @@ def _outer_tyre_search(row: np.ndarray, e: _Edges, n_rays: int = 72
     ocx, ocy, oa, ob, oang = geo
     d_angle = abs((oang - ang + math.pi / 2) % math.pi - math.pi / 2)
     if (math.hypot(ocx - cx, ocy - cy) > 0.1 * b + 1.0 or not 1.03 * a <= oa <= 1.45 * a
-            or abs(ob / oa - b / a) > 0.1 or (d_angle > 0.15 and b / a < 0.9)
+            or abs(ob - _tyre_minor(a, b, oa)) > 0.1 * oa or (d_angle > 0.15 and b / a < 0.9)
             or hits.mean() < OUTER_MIN_RAYS):
         return None
     rms = float(np.sqrt(np.mean(_point_distances(geo, all_pts[hits]) ** 2)))
@@ -1161,6 +1164,14 @@ def _band_extents(row: np.ndarray, e: _Edges) -> np.ndarray:
     return np.array([cx + u0 * ca - v0 * sa, cy + u0 * sa + v0 * ca, new_a, new_b, ang])
 
 
+def _tyre_minor(a_in, b_in, a_out):
+    """Semi-minor of a tyre outline of semi-major a_out around a rim (or inner tyre contour)
+    ellipse (a_in, b_in): the tyre's cross-section is round, so its outline is the inner one
+    grown by the same amount along both axes (DESIGN's tori; a scaled copy would be as thin as
+    the rim, which an edge-on tyre's band is not)."""
+    return b_in + (a_out - a_in)
+
+
 def _fills_box(row: np.ndarray, box: np.ndarray) -> float:
     """How much of the box an ellipse spans: the larger of (bounds width / box width) and (bounds
     height / box height); 0 when its centre is off the box centre by > 15 % of the box size."""
@@ -1180,8 +1191,9 @@ def _grow_to_tyre(row: np.ndarray, e: _Edges, box: np.ndarray
     a tyre would (fill < RIM_MAX_BOX_FILL), or less than RIM_MAX_BOX_FILL_EDGE while brighter
     inside than outside (a rim in a dark tyre).
 
-    Concentric copies scaled by s in RIM_TO_TYRE_SCALES (staying within the box + 8 %) are
-    scored by the median intensity step across their perimeter on the smoothed image, of the
+    Concentric outlines with the semi-major scaled by s in RIM_TO_TYRE_SCALES and the
+    semi-minor grown by as much (_tyre_minor; staying within the box + 8 %) are scored by the
+    median intensity step across their perimeter on the smoothed image, of the
     polarity opposite to the pick's own edge (bright rim -> dark tyre -> lighter road); the best
     with a median step >= GROW_MIN_STEP is the tyre. Without one, and only below
     RIM_MAX_BOX_FILL, the typical rim / tyre radius ratio (RIM_TO_TYRE_RATIO) gives the scale.
@@ -1192,18 +1204,25 @@ def _grow_to_tyre(row: np.ndarray, e: _Edges, box: np.ndarray
     if fill <= 0.0:
         return None
     low, high = RIM_TO_TYRE_SCALES
-    high = min(high, 1.08 / fill)
-    if high < low:
+    scales = np.arange(low, high + 1e-9, 0.02)
+    # Grown outlines (semi-major scaled by s) that stay within the box + 8 %.
+    grown_a = a * scales
+    grown_b = _tyre_minor(a, b, grown_a)
+    within = np.array([_fills_box(np.array([cx, cy, ga, gb, ang]), box) <= 1.08
+                       for ga, gb in zip(grown_a, grown_b)])
+    if not within.any():
         return None
-    scales = np.r_[1.0, np.arange(low, high + 1e-9, 0.02)]
+    scales, grown_a, grown_b = (np.r_[1.0, v[within]] for v in (scales, grown_a, grown_b))
+    grown_a[0], grown_b[0] = a, b
     t = np.linspace(0.0, 2 * np.pi, 64, endpoint=False)
     ca, sa = math.cos(ang), math.sin(ang)
-    ux, uy = np.cos(t) * ca * a - np.sin(t) * sa * b, np.cos(t) * sa * a + np.sin(t) * ca * b
-    nx, ny = np.cos(t) * ca * b - np.sin(t) * sa * a, np.cos(t) * sa * b + np.sin(t) * ca * a
+    ga, gb = grown_a[:, None], grown_b[:, None]
+    cos_t, sin_t = np.cos(t)[None], np.sin(t)[None]
+    px = cx + cos_t * ca * ga - sin_t * sa * gb
+    py = cy + cos_t * sa * ga + sin_t * ca * gb
+    nx, ny = cos_t * ca * gb - sin_t * sa * ga, cos_t * sa * gb + sin_t * ca * ga
     norm = np.hypot(nx, ny)
     nx, ny = nx / norm, ny / norm
-    px = cx + scales[:, None] * ux[None]
-    py = cy + scales[:, None] * uy[None]
     h, w = e.smooth.shape
     smooth = e.smooth.astype(np.float32)
     outside = cv2.remap(smooth, (px + nx).astype(np.float32), (py + ny).astype(np.float32),
@@ -1223,7 +1242,7 @@ def _grow_to_tyre(row: np.ndarray, e: _Edges, box: np.ndarray
         return None
     polarity = 1.0 if at_pick <= 0.0 else -1.0
     signed = polarity * step[1:]
-    scales = scales[1:]
+    scales, grown_a, grown_b = scales[1:], grown_a[1:], grown_b[1:]
     # Median over the perimeter: robust to the rider's leg or the frame crossing the tyre.
     strength = np.nanmedian(signed, axis=1)
     k = int(np.argmax(strength))
@@ -1231,11 +1250,11 @@ def _grow_to_tyre(row: np.ndarray, e: _Edges, box: np.ndarray
         scale = float(scales[k])
         factor = float(np.nanmean(signed[k] >= 0.5 * strength[k]))
     elif fill < RIM_MAX_BOX_FILL:
-        scale = float(np.clip(1.0 / RIM_TO_TYRE_RATIO, low, high))
+        scale = float(np.clip(1.0 / RIM_TO_TYRE_RATIO, low, scales[-1]))
         factor = RIM_INFERRED_SUPPORT
     else:
         return None
-    return np.array([cx, cy, a * scale, b * scale, ang]), factor
+    return np.array([cx, cy, a * scale, _tyre_minor(a, b, a * scale), ang]), factor
 
 
 def _point_distances(geo_row: np.ndarray, pts: np.ndarray) -> np.ndarray:
@@ -1433,13 +1452,14 @@ def fit_wheel_ellipse_detailed(image: np.ndarray, box, params: EllipseFitParams 
                       scored.n_candidates)
     best = int(np.argmax(np.where(good, score, -1.0)))
     # Tyre vs rim: prefer the largest well-supported ellipse concentric with the best one.
-    # The tyre ring's two contours share centre, shape and orientation; the outer one is
-    # 4-40 % larger (tyre height over rim radius).
+    # The tyre ring's two contours share centre and orientation; the outer one is 4-40 %
+    # larger (tyre height over rim radius), grown alike along both axes (_tyre_minor).
     bcx, bcy, ba, bb, bang = geo[best]
     d_angle = np.abs((geo[:, 4] - bang + np.pi / 2) % np.pi - np.pi / 2)
     ratio = geo[:, 3] / geo[:, 2]
     concentric = (good & (np.hypot(geo[:, 0] - bcx, geo[:, 1] - bcy) <= 0.08 * bb + 1.0)
-                  & (np.abs(ratio - bb / ba) <= 0.08) & ((d_angle <= 0.15) | (ratio > 0.9))
+                  & (np.abs(geo[:, 3] - _tyre_minor(ba, bb, geo[:, 2])) <= 0.08 * geo[:, 2])
+                  & ((d_angle <= 0.15) | (ratio > 0.9))
                   & (support >= OUTER_MIN_RELATIVE_SUPPORT * support[best])
                   & (geo[:, 2] >= 1.04 * ba) & (geo[:, 2] <= 1.4 * ba))
     concentric[best] = True
