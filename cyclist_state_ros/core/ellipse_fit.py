@@ -1167,8 +1167,8 @@ def _band_extents(row: np.ndarray, e: _Edges) -> np.ndarray:
 def _tyre_minor(a_in, b_in, a_out):
     """Semi-minor of a tyre outline of semi-major a_out around a rim (or inner tyre contour)
     ellipse (a_in, b_in): the tyre's cross-section is round, so its outline is the inner one
-    grown by the same amount along both axes (DESIGN's tori; a scaled copy would be as thin as
-    the rim, which an edge-on tyre's band is not)."""
+    grown by the same amount along both axes (as the renderer's tori; a scaled copy would be as
+    thin as the rim, which an edge-on tyre's band is not)."""
     return b_in + (a_out - a_in)
 
 
