@@ -434,12 +434,15 @@ def test_rectangle_outline_filling_its_box_is_no_wheel():
     assert result.ellipse is None and result.reason
 
 
-# Headings along the line of sight to the wheel (bearing 0.0955 rad from the camera), both ways.
-@pytest.mark.parametrize('heading, lean', [(0.0955, 0.0), (0.0955 + math.pi, 0.0)])
+# Headings along the line of sight to the wheel (bearing 0.0955 rad from the camera), both ways,
+# upright and leaning (a turning rider).
+@pytest.mark.parametrize('heading, lean', [(h, lean) for h in (0.0955, 0.0955 + math.pi)
+                                           for lean in (0.0, 0.1, 0.15, 0.25)])
 def test_edge_on_tyre_with_tread_is_fitted_to_its_band(heading, lean, monkeypatch):
-    """An edge-on tyre (a torus of the tread's width) is a band with straight sides and round
-    ends: its ellipse (the outline's extents, CameraModel.project_tyre) is found, where a
-    least-squares ellipse through the sides comes out too long."""
+    """An edge-on tyre (a torus of the tread's width) is a band with round ends, its sides
+    straight when upright and bulging a little when the bicycle leans: its ellipse (the
+    outline's extents, CameraModel.project_tyre) is found, where a least-squares ellipse
+    through the band comes out too long (or is refused as overshooting the box)."""
     from cyclist_state_ros.core.camera import tdcb_default_camera
     from cyclist_state_ros.core.ellipse import ellipse_bounding_box
     from cyclist_state_ros.data.synth.bicycle import BicyclePose, bicycle_primitives
@@ -464,10 +467,11 @@ def test_edge_on_tyre_with_tread_is_fitted_to_its_band(heading, lean, monkeypatc
     assert fitted is not None
     assert ellipse_overlap(fitted.ellipse, truth) > 0.85
     assert fitted.ellipse.semi_major == pytest.approx(truth.semi_major, abs=1.0)
-    monkeypatch.setattr(ellipse_fit, '_band_extents', lambda row, e: row)
+    assert fitted.ellipse.angle == pytest.approx(truth.angle, abs=0.01)  # the lean's tilt
+    monkeypatch.setattr(ellipse_fit, '_fit_tyre_outline', lambda row, e: row)
     plain = fit_wheel_ellipse(image, box)
     assert plain is None or (abs(plain.ellipse.semi_major - truth.semi_major)
-                             > abs(fitted.ellipse.semi_major - truth.semi_major))
+                             > abs(fitted.ellipse.semi_major - truth.semi_major) + 3.0)
 
 
 def _fill_ellipse(image: np.ndarray, e: Ellipse, value: int, shift: int = 4) -> None:

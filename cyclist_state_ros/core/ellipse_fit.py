@@ -36,13 +36,18 @@ Steps, all vectorised over arcs and candidates:
    Box mode picks one ellipse: ranked by support x IoU of the ellipse's bounds with the box,
    over (1 + RESIDUAL_WEIGHT x RMS residual) so that the tighter of two alike-backed fits wins;
    then the tyre, not the rim: the largest well-supported ellipse concentric with the
-   best (same centre, shape and angle, 4-40 % larger), and if the pick is still bright inside and
+   best (same centre and angle, 4-40 % larger, both semi-axes grown alike: a tyre's
+   cross-section is round), and if the pick is still bright inside and
    dark just outside (a rim inside a dark tyre), an outward search along its normals for the
    tyre's outer edge on the smoothed image (Canny often misses dark rubber on a dark road).
    Then the box as a prior (a wheel box is tight around the tyre): a pick still clearly smaller
-   than the box (a rim) grows to the concentric copy with the strongest opposite-polarity step
-   across it, within the box; where no such step exists and the pick spans < 80 % of the box,
-   the known rim / tyre radius ratio of bicycle wheels scales it, at half its support. An
+   than the box (a rim) grows to the concentric outline with the strongest opposite-polarity
+   step across it, within the box; where no such step exists and the pick spans < 80 % of the
+   box, the known rim / tyre radius ratio of bicycle wheels sets the growth, at half its support.
+   A thin pick (axis ratio < 0.3: a tyre seen near edge-on) is refitted as a torus outline, the
+   tube-centre ellipse grown by the tube radius, by orthogonal distance to the agreeing edge
+   pixels (its least-squares ellipse is too long; thin candidates that overshoot the box are
+   refitted so before the box checks too). An
    upright edge-on pick spanning < 70 % of the box height (a leg hides the rest) is lengthened
    along its major axis to the box's top and bottom, its support scaled by the span.
    Candidates more than 20 % wider or taller than the box are not taken.
@@ -145,11 +150,19 @@ SECTOR_MIN_BACKED = 0.25
 RIM_TO_TYRE_SCALES = (1.06, 1.45)
 RIM_TO_TYRE_RATIO = 0.87
 RIM_INFERRED_SUPPORT = 0.5
-BAND_MAX_RATIO = 0.35
-BAND_MIN_SIDE_PIXELS = 5
-BAND_TIP_REACH = 0.2
-BAND_MIN_FLATNESS = 0.93  # between an ellipse's 0.85 and a band's 1
-BAND_SIDE_REACH = 0.35
+# Tyre outline refit (_fit_tyre_outline) of picks thinner than OUTLINE_MAX_RATIO: edge pixels
+# within OUTLINE_TOL px (working image) whose gradient is within acos(OUTLINE_MIN_ALIGNMENT) of
+# the outline's normal. Renderer crops (tuning): F 0.863 -> 0.870 (edge-on 77 -> 80 of 133
+# right) against the straight-band extents it replaces; applied below 0.35, one side view
+# fewer; own wheel drawer 0.978 either way; clean leaning edge-on tyres (lean 0.15-0.25 rad)
+# overlap 0.93-0.99 (the band extents: 0.75-0.83).
+OUTLINE_MAX_RATIO = 0.3
+OUTLINE_TOL = 1.5
+OUTLINE_TIP_REACH = 0.3
+OUTLINE_MIN_ALIGNMENT = 0.7
+OUTLINE_MIN_PIXELS = 12
+OUTLINE_ITERATIONS = 12
+OUTLINE_MAX_REFITS = 8  # overshooting thin candidates refitted per stage (_outlines_within_box)
 
 
 @dataclass
@@ -1102,66 +1115,119 @@ def _stretch_to_box(row: np.ndarray, box: np.ndarray) -> tuple[np.ndarray, float
     return np.array([cx + shift * ca, cy + shift * sa, new_a, b, ang]), span
 
 
-def _band_extents(row: np.ndarray, e: _Edges) -> np.ndarray:
-    """A thin pick (axis ratio < BAND_MAX_RATIO) set to the extents of the band it sits on.
+def _foot_points(x: np.ndarray, y: np.ndarray, a: float, b: float
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Nearest points (qx, qy) on the centred, axis-aligned ellipse (a, b) to points (x, y) and
+    the unit outward normals there (Newton on the foot point's parameter in the first
+    quadrant, the signs restored)."""
+    sx, sy = np.where(x < 0, -1.0, 1.0), np.where(y < 0, -1.0, 1.0)
+    ax_, ay_ = np.abs(x), np.abs(y)
+    phi = np.arctan2(a * ay_, b * ax_)
+    k = a * a - b * b
+    for _ in range(8):
+        s, c = np.sin(phi), np.cos(phi)
+        f = k * s * c - a * ax_ * s + b * ay_ * c
+        fp = k * (c * c - s * s) - a * ax_ * c - b * ay_ * s
+        phi = np.clip(phi - f / np.where(np.abs(fp) < 1e-9, -1e-9, fp), 0.0, math.pi / 2)
+    c, s = np.cos(phi), np.sin(phi)
+    nx, ny = sx * b * c, sy * a * s
+    norm = np.hypot(nx, ny) + 1e-12
+    return sx * a * c, sy * b * s, nx / norm, ny / norm
 
-    An edge-on tyre's outline is its thin mid-plane ellipse grown by the tread's half width: a
-    band with nearly straight sides and round ends, whose ellipse (what geometry and labels
-    mean) has the band's half width across and its half length along. A least-squares ellipse
-    through the straight sides comes out too long. Where the sides are that straight (as wide at half
-    the length as at the centre, unlike an ellipse), the minor axis and centre line come from
-    the sides' edges (median offsets across, within the middle half) and each end from the
-    strongest step along the axis near the fitted tip; an end not found (lost in the wheel's
-    own shadow, hidden) stays where the fit put it. A tyre seen only partly edge-on (its
-    mid-plane ellipse as wide as the tread) keeps the least-squares fit."""
+
+def _outline_residuals(p: np.ndarray, pts: np.ndarray
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """For a tyre outline p = (cx, cy, a_c, b_c, angle, t), the tube-centre ellipse (a_c, b_c)
+    grown by t: each point's signed distance to it (outward +), its along-axis coordinate, the
+    outward normal (global) and the foot point (ellipse frame)."""
+    cx, cy, ac, bc, th, t = p
+    c, s = math.cos(th), math.sin(th)
+    dx, dy = pts[:, 0] - cx, pts[:, 1] - cy
+    xl, yl = c * dx + s * dy, -s * dx + c * dy
+    qx, qy, nlx, nly = _foot_points(xl, yl, ac, bc)
+    r = nlx * (xl - qx) + nly * (yl - qy) - t
+    normal = np.stack([c * nlx - s * nly, s * nlx + c * nly], axis=1)
+    return r, xl, normal, np.stack([nlx, nly], axis=1), np.stack([qx, qy], axis=1)
+
+
+def _fit_tyre_outline(row: np.ndarray, e: _Edges) -> np.ndarray:
+    """A thin pick (axis ratio < OUTLINE_MAX_RATIO) refitted as a tyre's outline.
+
+    A tyre is a torus: seen near edge-on its outline is the parallel curve, at the tube's
+    radius t, of the tube-centre ellipse (a band with round ends; straight sides when exactly
+    edge-on, bulging a little when the bicycle leans), not an ellipse, and the least-squares
+    ellipse through it comes out too long. Its ellipse (what geometry and labels mean, the
+    outline's extents) is (a_c + t, b_c + t). Fitted by orthogonal distance (Levenberg-
+    Marquardt, Huber weights) to the edge pixels whose gradient agrees with the outline's
+    normal, from t = b / 2; points up to OUTLINE_TIP_REACH a inside the tips are taken too, so
+    the band's ends pull a too long start in. Kept only when more edge pixels back it than
+    back the pick (a side view's ring stays as it is); otherwise, or if it does not converge
+    to a sane outline, the pick is returned unchanged."""
     cx, cy, a, b, ang = (float(v) for v in row)
-    if b >= BAND_MAX_RATIO * a:
+    if b >= OUTLINE_MAX_RATIO * a:
         return row
     pts, grads = _edge_pixels(e)
-    ca, sa = math.cos(ang), math.sin(ang)
-    dx, dy = pts[:, 0] - cx, pts[:, 1] - cy
-    u, v = ca * dx + sa * dy, -sa * dx + ca * dy
-    gu = ca * grads[:, 0] + sa * grads[:, 1]
-    gv = -sa * grads[:, 0] + ca * grads[:, 1]
-    gn = np.hypot(gu, gv) + 1e-12
-    reach = max(1.5, BAND_SIDE_REACH * b)  # px of the working image
-    across_axis = np.abs(gv) > 0.8 * gn  # edges of the sides, not of the ends
-    side = (np.abs(u) < 0.5 * a) & (np.abs(np.abs(v) - b) < reach) & across_axis
-    upper, lower = side & (v > 0), side & (v < 0)
-    if upper.sum() < BAND_MIN_SIDE_PIXELS or lower.sum() < BAND_MIN_SIDE_PIXELS:
+    hw, hh = _half_extents(row[None])
+    near = (np.abs(pts[:, 0] - cx) <= hw[0] + 3.0) & (np.abs(pts[:, 1] - cy) <= hh[0] + 3.0)
+    pts, grads = pts[near].astype(float), grads[near].astype(float)
+    if len(pts) < OUTLINE_MIN_PIXELS:
         return row
-    v_hi, v_lo = float(np.median(v[upper])), float(np.median(v[lower]))
-    new_b, v0 = 0.5 * (v_hi - v_lo), 0.5 * (v_hi + v_lo)
-    # Band or ellipse? A flat circle's ellipse narrows to 0.85 of its width at 0.53 a from
-    # the centre (the least-squares fit is right there); an edge-on tyre's straight sides keep
-    # it (the fit's a is long on a band, so the shoulder is looked for well inside it).
-    across = np.abs(v - v0)
-    centre = side & (np.abs(u) < 0.25 * a)
-    shoulder = ((np.abs(u) > 0.45 * a) & (np.abs(u) < 0.6 * a)
-                & (np.abs(across - b) < reach) & across_axis)
-    if centre.sum() < 3 or shoulder.sum() < 3:
+    unit = grads / (np.hypot(grads[:, 0], grads[:, 1])[:, None] + 1e-12)
+    tol = OUTLINE_TOL
+    p = np.array([cx, cy, a - 0.5 * b, 0.5 * b, ang, 0.5 * b])
+    # The outline's polarity (dark tyre on a lighter road or the reverse), from the pick.
+    r, _, normal, _, _ = _outline_residuals(p, pts)
+    align = np.sum(unit * normal, axis=1)
+    near_pick = np.abs(r) <= tol + 0.25 * p[5]
+    polarity = 1.0 if np.sum(align[near_pick] > 0) >= np.sum(align[near_pick] < 0) else -1.0
+    for it in range(OUTLINE_ITERATIONS):
+        r, along, normal, n_local, foot = _outline_residuals(p, pts)
+        agrees = polarity * np.sum(unit * normal, axis=1) >= OUTLINE_MIN_ALIGNMENT
+        inliers = agrees & (np.abs(r) <= tol + (2.0 if it < 2 else 0.0))
+        if it < OUTLINE_ITERATIONS - 2:
+            tip = np.abs(along) >= (1.0 - OUTLINE_TIP_REACH) * p[2]
+            inliers |= agrees & tip & (r < 0) & (r >= -OUTLINE_TIP_REACH * p[2])
+        if inliers.sum() < OUTLINE_MIN_PIXELS:
+            return row
+        nlx, nly = n_local[inliers, 0], n_local[inliers, 1]
+        qx, qy = foot[inliers, 0], foot[inliers, 1]
+        jac = np.stack([-normal[inliers, 0], -normal[inliers, 1], -nlx * qx / p[2],
+                        -nly * qy / p[3], nlx * qy - nly * qx, -np.ones(len(qx))], axis=1)
+        res = r[inliers]
+        weight = np.minimum(1.0, tol / np.maximum(np.abs(res), 1e-9))
+        normal_eq = jac.T @ (weight[:, None] * jac)
+        normal_eq += 1e-3 * np.diag(np.diag(normal_eq) + 1e-6)
+        try:
+            p = p + np.linalg.solve(normal_eq, -(jac.T @ (weight * res)))
+        except np.linalg.LinAlgError:
+            return row
+        p[3], p[5] = max(p[3], 0.3), max(p[5], 0.3)
+    new_a, new_b = p[2] + p[5], p[3] + p[5]
+    if not (new_a > new_b > 0.5) or abs(new_a - a) > 0.35 * a or new_b > 2.5 * b + 2.0:
         return row
-    if np.median(across[shoulder]) < BAND_MIN_FLATNESS * np.median(across[centre]):
+
+    def backed(q: np.ndarray) -> int:
+        r, _, normal, _, _ = _outline_residuals(q, pts)
+        return int(np.sum((np.abs(r) <= tol)
+                          & (polarity * np.sum(unit * normal, axis=1) >= OUTLINE_MIN_ALIGNMENT)))
+    if backed(p) < backed(np.array([cx, cy, a, b, ang, 0.0])):
         return row
-    cap = ((np.abs(u) > a - BAND_TIP_REACH * a - 2.0) & (np.abs(u) < a + 2.0)
-           & (np.abs(v - v0) < new_b) & (np.abs(gu) > 0.6 * gn))
-    ends = []
-    for sign in (1.0, -1.0):
-        here = cap & (sign * u > 0)
-        if here.sum() < 2:
-            ends.append(a)
-            continue
-        # The strongest step along the axis near the fitted tip (1 px bins): the band's end.
-        bins = np.floor(sign * u[here]).astype(int)
-        weight = np.bincount(bins - bins.min(), weights=np.abs(gu[here]))
-        k = int(np.argmax(weight))
-        in_bin = bins - bins.min() == k
-        ends.append(float(np.average(sign * u[here][in_bin], weights=np.abs(gu[here][in_bin]))))
-    u_hi, u_lo = ends[0], -ends[1]
-    new_a, u0 = 0.5 * (u_hi - u_lo), 0.5 * (u_hi + u_lo)
-    if not (new_b > 0.5 and new_a > new_b):
-        return row
-    return np.array([cx + u0 * ca - v0 * sa, cy + u0 * sa + v0 * ca, new_a, new_b, ang])
+    return np.array([p[0], p[1], new_a, new_b, p[4]])
+
+
+def _outlines_within_box(geo: np.ndarray, support: np.ndarray, visible: np.ndarray,
+                         e: _Edges, box: np.ndarray, min_support: float) -> np.ndarray:
+    """geo with its thin, backed candidates that overshoot the box refitted as tyre outlines
+    (_fit_tyre_outline; the best OUTLINE_MAX_REFITS by support): an edge-on tyre's least-squares
+    ellipse is too long by enough to be refused by a box drawn tight around the tyre."""
+    over = ((geo[:, 3] < OUTLINE_MAX_RATIO * geo[:, 2]) & (visible >= 0.5)
+            & (support >= 0.8 * min_support) & (_box_overshoot(geo, box) > MAX_BOX_OVERSHOOT))
+    if not over.any():
+        return geo
+    geo = geo.copy()
+    for k in np.flatnonzero(over)[np.argsort(-support[over])][:OUTLINE_MAX_REFITS]:
+        geo[k] = _fit_tyre_outline(geo[k], e)
+    return geo
 
 
 def _tyre_minor(a_in, b_in, a_out):
@@ -1411,6 +1477,8 @@ def fit_wheel_ellipse_detailed(image: np.ndarray, box, params: EllipseFitParams 
     # Box prior: the ellipse's bounding box should overlap the detection box.
     box_work = np.array([(x_min - cx0) * sx, (y_min - cy0) * sy,
                          (x_max - cx0) * sx, (y_max - cy0) * sy])
+    scored.geo = _outlines_within_box(scored.geo, scored.support, scored.visible, e, box_work,
+                                      params.min_support)
     iou, fits = _fits_box(scored.geo, scored.visible, box_work)
     # The best support x box IoU among candidates that could be picked (0 when none).
     best_prior = float(np.max(np.where(fits, scored.support * iou, 0.0), initial=0.0))
@@ -1430,6 +1498,7 @@ def fit_wheel_ellipse_detailed(image: np.ndarray, box, params: EllipseFitParams 
     top = top[_cluster(geo[top], prior[top])[:N_REFINED]]
     geo, support, iou = geo[top], support[top], iou[top]
     geo, support, residual, visible = _refine_batch(geo, support, e, tol=1.5)
+    geo = _outlines_within_box(geo, support, visible, e, box_work, params.min_support)
     iou, fits = _fits_box(geo, visible, box_work)
     score = support * iou / (1.0 + RESIDUAL_WEIGHT * residual)
     backed = ((support >= params.min_support)
@@ -1479,7 +1548,7 @@ def fit_wheel_ellipse_detailed(image: np.ndarray, box, params: EllipseFitParams 
     if stretched is not None:
         final, final_support = stretched[0], final_support * stretched[1]
     else:
-        final = _band_extents(final, e)
+        final = _fit_tyre_outline(final, e)
     ellipse = _to_ellipse(final, scale, (cx0, cy0))
     labelled = isinstance(box, WheelDetection)
     result = WheelEllipse(ellipse, float(final_support), float(final_residual / scale),
