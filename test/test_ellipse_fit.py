@@ -437,7 +437,7 @@ def test_rectangle_outline_filling_its_box_is_no_wheel():
 # Headings along the line of sight to the wheel (bearing 0.0955 rad from the camera), both ways,
 # upright and leaning (a turning rider).
 @pytest.mark.parametrize('heading, lean', [(h, lean) for h in (0.0955, 0.0955 + math.pi)
-                                           for lean in (0.0, 0.1, 0.15, 0.25)])
+                                           for lean in (0.0, 0.05, 0.1, 0.15, 0.25)])
 def test_edge_on_tyre_with_tread_is_fitted_to_its_band(heading, lean, monkeypatch):
     """An edge-on tyre (a torus of the tread's width) is a band with round ends, its sides
     straight when upright and bulging a little when the bicycle leans: its ellipse (the

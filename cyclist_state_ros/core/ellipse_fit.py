@@ -152,10 +152,10 @@ RIM_TO_TYRE_RATIO = 0.87
 RIM_INFERRED_SUPPORT = 0.5
 # Tyre outline refit (_fit_tyre_outline) of picks thinner than OUTLINE_MAX_RATIO: edge pixels
 # within OUTLINE_TOL px (working image) whose gradient is within acos(OUTLINE_MIN_ALIGNMENT) of
-# the outline's normal. Renderer crops (tuning): F 0.863 -> 0.870 (edge-on 77 -> 80 of 133
+# the outline's normal. Renderer crops (tuning): F 0.863 -> 0.871 (edge-on 77 -> 81 of 133
 # right) against the straight-band extents it replaces; applied below 0.35, one side view
-# fewer; own wheel drawer 0.978 either way; clean leaning edge-on tyres (lean 0.15-0.25 rad)
-# overlap 0.93-0.99 (the band extents: 0.75-0.83).
+# fewer; own wheel drawer 0.978; clean leaning edge-on tyres (lean 0.05-0.25 rad) overlap
+# 0.88-0.99 (the band extents: 0.75-0.83 or refused).
 OUTLINE_MAX_RATIO = 0.3
 OUTLINE_TOL = 1.5
 OUTLINE_TIP_REACH = 0.3
@@ -1219,14 +1219,20 @@ def _outlines_within_box(geo: np.ndarray, support: np.ndarray, visible: np.ndarr
                          e: _Edges, box: np.ndarray, min_support: float) -> np.ndarray:
     """geo with its thin, backed candidates that overshoot the box refitted as tyre outlines
     (_fit_tyre_outline; the best OUTLINE_MAX_REFITS by support): an edge-on tyre's least-squares
-    ellipse is too long by enough to be refused by a box drawn tight around the tyre."""
+    ellipse is too long by enough to be refused by a box drawn tight around the tyre. The refit
+    starts shortened to the box (a thin ellipse's bounds scale with its semi-major), or where
+    that one is refused, from the candidate itself."""
     over = ((geo[:, 3] < OUTLINE_MAX_RATIO * geo[:, 2]) & (visible >= 0.5)
             & (support >= 0.8 * min_support) & (_box_overshoot(geo, box) > MAX_BOX_OVERSHOOT))
     if not over.any():
         return geo
     geo = geo.copy()
+    overshoot = _box_overshoot(geo, box)
     for k in np.flatnonzero(over)[np.argsort(-support[over])][:OUTLINE_MAX_REFITS]:
-        geo[k] = _fit_tyre_outline(geo[k], e)
+        start = geo[k].copy()
+        start[2] = max(start[2] / overshoot[k], start[3] / OUTLINE_MAX_RATIO)
+        refit = _fit_tyre_outline(start, e)
+        geo[k] = refit if refit is not start else _fit_tyre_outline(geo[k], e)
     return geo
 
 
