@@ -34,7 +34,7 @@ def test_older_message_definition_is_named(tmp_path):
     data = serialize_message(msg)
     (tmp_path / 'old').mkdir()
     write_mcap(tmp_path / 'old' / 'old.mcap', older, data[:-7])
-    with pytest.raises(BagError, match='written with a different .*WheelEllipseArray definition'):
+    with pytest.raises(BagError, match='stores a different .*WheelEllipseArray definition'):
         next(BagReader(tmp_path / 'old').messages()).decode()
     # The same bytes under the current definition: still an error, without that explanation.
     (tmp_path / 'cut').mkdir()

@@ -504,3 +504,19 @@ def test_thin_rim_grows_to_the_tyre_outline_not_a_scaled_copy(rim_ratio, monkeyp
     monkeypatch.setattr(ellipse_fit, '_tyre_minor', lambda a_in, b_in, a_out: b_in * a_out / a_in)
     scaled = fit_wheel_ellipse(image, box)
     assert scaled is None or ellipse_overlap(scaled.ellipse, tyre) < 0.6
+
+
+@pytest.mark.parametrize('a, b', [(40.0, 2.0), (40.0, 5.0), (30.0, 25.0)])
+def test_foot_points_are_the_nearest_points_of_the_ellipse(a, b):
+    """The outline fit's distances: inside a thin ellipse the nearest point is on the near
+    side, not the tip (Newton alone slides there); checked against a dense search."""
+    from cyclist_state_ros.core.ellipse_fit import _foot_points
+    rng = np.random.default_rng(4)
+    x, y = rng.uniform(-1.3 * a, 1.3 * a, 400), rng.uniform(-1.5 * b - 3, 1.5 * b + 3, 400)
+    qx, qy, nx, ny = _foot_points(x, y, a, b)
+    phi = np.linspace(0.0, 2 * np.pi, 40_001)
+    dense = np.min(np.hypot(x[:, None] - a * np.cos(phi), y[:, None] - b * np.sin(phi)), axis=1)
+    assert np.allclose(np.hypot(x - qx, y - qy), dense, atol=2e-3)
+    assert np.allclose((qx / a) ** 2 + (qy / b) ** 2, 1.0, atol=1e-6)
+    inside = (x / a) ** 2 + (y / b) ** 2 < 1.0
+    assert np.all((nx * (x - qx) + ny * (y - qy) < 0) == inside)  # signed: negative inside

@@ -110,7 +110,7 @@ OUTER_MIN_RAYS = 0.4
 # both axes (_tyre_minor) are tried for the tyre's outer edge; without one, the typical rim / tyre
 # ratio sets the growth, and its support is multiplied by RIM_INFERRED_SUPPORT. Growing both axes
 # alike rather than scaling (renderer crops, tuning: F 0.852 -> 0.863, edge-on 72 -> 77 of 133
-# right; held out 261 -> 262 of 337; own wheel drawer 0.968 -> 0.978).
+# right; held out 0.835 -> 0.838, 334 crops; own wheel drawer 0.968 -> 0.978).
 RIM_MAX_BOX_FILL = 0.8
 # Up to this fill, a pick that is brighter inside than outside (a rim) is also searched for the
 # tyre's edge, but only an edge found in the image grows it.
@@ -152,16 +152,17 @@ RIM_TO_TYRE_RATIO = 0.87
 RIM_INFERRED_SUPPORT = 0.5
 # Tyre outline refit (_fit_tyre_outline) of picks thinner than OUTLINE_MAX_RATIO: edge pixels
 # within OUTLINE_TOL px (working image) whose gradient is within acos(OUTLINE_MIN_ALIGNMENT) of
-# the outline's normal. Renderer crops (tuning): F 0.863 -> 0.871 (edge-on 77 -> 81 of 133
+# the outline's normal. Renderer crops (tuning): F 0.863 -> 0.868 (edge-on 77 -> 79 of 133
 # right) against the straight-band extents it replaces; applied below 0.35, one side view
-# fewer; own wheel drawer 0.978; clean leaning edge-on tyres (lean 0.05-0.25 rad) overlap
-# 0.88-0.99 (the band extents: 0.75-0.83 or refused).
+# fewer; own wheel drawer 0.978 -> 0.982; clean leaning edge-on tyres (lean 0.05-0.25 rad)
+# overlap 0.87-0.99 (the band extents: 0.75-0.83 or refused).
 OUTLINE_MAX_RATIO = 0.3
 OUTLINE_TOL = 1.5
 OUTLINE_TIP_REACH = 0.3
 OUTLINE_MIN_ALIGNMENT = 0.7
 OUTLINE_MIN_PIXELS = 12
 OUTLINE_ITERATIONS = 12
+FOOT_GRID = 9  # parameter samples per quadrant that start each foot point's Newton steps
 OUTLINE_MAX_REFITS = 8  # overshooting thin candidates refitted per stage (_outlines_within_box)
 
 
@@ -1118,13 +1119,16 @@ def _stretch_to_box(row: np.ndarray, box: np.ndarray) -> tuple[np.ndarray, float
 def _foot_points(x: np.ndarray, y: np.ndarray, a: float, b: float
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Nearest points (qx, qy) on the centred, axis-aligned ellipse (a, b) to points (x, y) and
-    the unit outward normals there (Newton on the foot point's parameter in the first
-    quadrant, the signs restored)."""
+    the unit outward normals there. In the first quadrant (signs restored after): the nearest
+    of FOOT_GRID parameter samples, then Newton on the foot point's condition; the grid keeps a
+    point inside a thin ellipse on its near side, where Newton alone can slide to the tip."""
     sx, sy = np.where(x < 0, -1.0, 1.0), np.where(y < 0, -1.0, 1.0)
     ax_, ay_ = np.abs(x), np.abs(y)
-    phi = np.arctan2(a * ay_, b * ax_)
+    grid = np.linspace(0.0, math.pi / 2, FOOT_GRID)
+    d2 = (ax_[:, None] - a * np.cos(grid)) ** 2 + (ay_[:, None] - b * np.sin(grid)) ** 2
+    phi = grid[np.argmin(d2, axis=1)]
     k = a * a - b * b
-    for _ in range(8):
+    for _ in range(5):
         s, c = np.sin(phi), np.cos(phi)
         f = k * s * c - a * ax_ * s + b * ay_ * c
         fp = k * (c * c - s * s) - a * ax_ * c - b * ay_ * s
@@ -1135,36 +1139,65 @@ def _foot_points(x: np.ndarray, y: np.ndarray, a: float, b: float
     return sx * a * c, sy * b * s, nx / norm, ny / norm
 
 
-def _outline_residuals(p: np.ndarray, pts: np.ndarray
-                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """For a tyre outline p = (cx, cy, a_c, b_c, angle, t), the tube-centre ellipse (a_c, b_c)
-    grown by t: each point's signed distance to it (outward +), its along-axis coordinate, the
-    outward normal (global) and the foot point (ellipse frame)."""
+@dataclass
+class _OutlineTerms:
+    """Residuals of edge pixels against a tyre outline and their Jacobian rows."""
+
+    side: np.ndarray      # signed distance to the outline, outward + (px)
+    side_jac: np.ndarray  # (N, 6)
+    side_agrees: np.ndarray  # gradient along the outline's normal there (the pick's polarity)
+    tip: np.ndarray       # along-axis distance beyond the outline's end, |u| - (a_c + t) (px)
+    tip_jac: np.ndarray   # (N, 6)
+    at_tip: np.ndarray    # near an end, across the band, gradient along the axis
+
+
+def _outline_terms(p: np.ndarray, pts: np.ndarray, unit: np.ndarray, polarity: float
+                   ) -> _OutlineTerms:
+    """For a tyre outline p = (cx, cy, a_c, b_c, angle, t), the boundary of the tube-centre
+    ellipse (a_c, b_c) grown by t: each edge pixel's signed distance to it, and for pixels at
+    its ends (gradient along the axis) the along-axis distance to its tip, with Jacobians."""
     cx, cy, ac, bc, th, t = p
     c, s = math.cos(th), math.sin(th)
     dx, dy = pts[:, 0] - cx, pts[:, 1] - cy
-    xl, yl = c * dx + s * dy, -s * dx + c * dy
-    qx, qy, nlx, nly = _foot_points(xl, yl, ac, bc)
-    r = nlx * (xl - qx) + nly * (yl - qy) - t
-    normal = np.stack([c * nlx - s * nly, s * nlx + c * nly], axis=1)
-    return r, xl, normal, np.stack([nlx, nly], axis=1), np.stack([qx, qy], axis=1)
+    u, v = c * dx + s * dy, -s * dx + c * dy
+    qx, qy, nlx, nly = _foot_points(u, v, ac, bc)
+    side = nlx * (u - qx) + nly * (v - qy) - t
+    ngx, ngy = c * nlx - s * nly, s * nlx + c * nly
+    ones = np.ones(len(u))
+    side_jac = np.stack([-ngx, -ngy, -nlx * qx / ac, -nly * qy / bc, nlx * qy - nly * qx,
+                         -ones], axis=1)
+    agrees = polarity * (unit[:, 0] * ngx + unit[:, 1] * ngy) >= OUTLINE_MIN_ALIGNMENT
+    su = np.where(u < 0, -1.0, 1.0)
+    along = polarity * su * (unit[:, 0] * c + unit[:, 1] * s)
+    at_tip = ((np.abs(u) >= (1.0 - OUTLINE_TIP_REACH) * ac) & (np.abs(v) <= bc + t + OUTLINE_TOL)
+              & (along >= OUTLINE_MIN_ALIGNMENT))
+    tip = np.abs(u) - (ac + t)
+    tip_jac = np.stack([-su * c, -su * s, -ones, 0.0 * ones, su * v, -ones], axis=1)
+    return _OutlineTerms(side, side_jac, agrees, tip, tip_jac, at_tip)
+
+
+def _outline_backing(p: np.ndarray, pts: np.ndarray, unit: np.ndarray, polarity: float) -> int:
+    """Edge pixels within OUTLINE_TOL of an outline with agreeing gradient (sides and tips)."""
+    terms = _outline_terms(p, pts, unit, polarity)
+    return int(np.sum((terms.at_tip & (np.abs(terms.tip) <= OUTLINE_TOL))
+                      | (~terms.at_tip & terms.side_agrees & (np.abs(terms.side) <= OUTLINE_TOL))))
 
 
 def _fit_tyre_outline(row: np.ndarray, e: _Edges) -> np.ndarray:
     """A thin pick (axis ratio < OUTLINE_MAX_RATIO) refitted as a tyre's outline.
 
-    A tyre is a torus: seen near edge-on its outline is the parallel curve, at the tube's
-    radius t, of the tube-centre ellipse (a band with round ends; straight sides when exactly
-    edge-on, bulging a little when the bicycle leans), not an ellipse, and the least-squares
-    ellipse through it comes out too long. Its ellipse (what geometry and labels mean, the
-    outline's extents) is (a_c + t, b_c + t). Fitted by orthogonal distance (Levenberg-
-    Marquardt, Huber weights) to the edge pixels whose gradient agrees with the outline's
-    normal, from t = b / 2; points up to OUTLINE_TIP_REACH a inside the tips are taken too, so
-    the band's ends pull a too long start in. Kept only when more edge pixels back it than
-    back the pick (a side view's ring stays as it is); otherwise, or if it does not converge
-    to a sane outline, the pick is returned unchanged."""
+    A tyre is a torus: seen near edge-on its outline is the tube-centre ellipse grown by the
+    tube's radius t (a band with round ends; straight sides when exactly edge-on, bulging a
+    little when the bicycle leans), not an ellipse, and the least-squares ellipse through it
+    comes out too long. Its ellipse (what geometry and labels mean, the outline's extents) is
+    (a_c + t, b_c + t). Fitted by damped Gauss-Newton with Huber weights to the edge pixels
+    whose gradient agrees with the outline's normal (their distance to the outline) and to the
+    band's ends (pixels up to OUTLINE_TIP_REACH a_c inside the tips with the gradient along the
+    axis: their along-axis distance to the tip), from t = b / 2. Kept only when more edge pixels
+    back it than back the pick (a side view's ring stays as it is, and so does a pick on
+    noise); otherwise, or if it does not converge to a sane outline, the pick is returned."""
     cx, cy, a, b, ang = (float(v) for v in row)
-    if b >= OUTLINE_MAX_RATIO * a:
+    if not b < OUTLINE_MAX_RATIO * a:
         return row
     pts, grads = _edge_pixels(e)
     hw, hh = _half_extents(row[None])
@@ -1174,26 +1207,22 @@ def _fit_tyre_outline(row: np.ndarray, e: _Edges) -> np.ndarray:
         return row
     unit = grads / (np.hypot(grads[:, 0], grads[:, 1])[:, None] + 1e-12)
     tol = OUTLINE_TOL
-    p = np.array([cx, cy, a - 0.5 * b, 0.5 * b, ang, 0.5 * b])
+    pick = np.array([cx, cy, a, max(b, 0.3), ang, 0.0])
     # The outline's polarity (dark tyre on a lighter road or the reverse), from the pick.
-    r, _, normal, _, _ = _outline_residuals(p, pts)
-    align = np.sum(unit * normal, axis=1)
-    near_pick = np.abs(r) <= tol + 0.25 * p[5]
-    polarity = 1.0 if np.sum(align[near_pick] > 0) >= np.sum(align[near_pick] < 0) else -1.0
+    both = [_outline_terms(pick, pts, unit, sign) for sign in (1.0, -1.0)]
+    backed_by = [int(np.sum(t.side_agrees & (np.abs(t.side) <= tol))) for t in both]
+    polarity = 1.0 if backed_by[0] >= backed_by[1] else -1.0
+    p = np.array([cx, cy, a - 0.5 * b, 0.5 * b, ang, 0.5 * b])
     for it in range(OUTLINE_ITERATIONS):
-        r, along, normal, n_local, foot = _outline_residuals(p, pts)
-        agrees = polarity * np.sum(unit * normal, axis=1) >= OUTLINE_MIN_ALIGNMENT
-        inliers = agrees & (np.abs(r) <= tol + (2.0 if it < 2 else 0.0))
-        if it < OUTLINE_ITERATIONS - 2:
-            tip = np.abs(along) >= (1.0 - OUTLINE_TIP_REACH) * p[2]
-            inliers |= agrees & tip & (r < 0) & (r >= -OUTLINE_TIP_REACH * p[2])
-        if inliers.sum() < OUTLINE_MIN_PIXELS:
+        terms = _outline_terms(p, pts, unit, polarity)
+        side = ~terms.at_tip & terms.side_agrees & (np.abs(terms.side)
+                                                    <= tol + (2.0 if it < 2 else 0.0))
+        reach = OUTLINE_TIP_REACH * p[2] if it < OUTLINE_ITERATIONS - 2 else tol
+        tip = terms.at_tip & (terms.tip >= -reach) & (terms.tip <= tol)
+        if side.sum() + tip.sum() < OUTLINE_MIN_PIXELS:
             return row
-        nlx, nly = n_local[inliers, 0], n_local[inliers, 1]
-        qx, qy = foot[inliers, 0], foot[inliers, 1]
-        jac = np.stack([-normal[inliers, 0], -normal[inliers, 1], -nlx * qx / p[2],
-                        -nly * qy / p[3], nlx * qy - nly * qx, -np.ones(len(qx))], axis=1)
-        res = r[inliers]
+        jac = np.concatenate([terms.side_jac[side], terms.tip_jac[tip]])
+        res = np.concatenate([terms.side[side], terms.tip[tip]])
         weight = np.minimum(1.0, tol / np.maximum(np.abs(res), 1e-9))
         normal_eq = jac.T @ (weight[:, None] * jac)
         normal_eq += 1e-3 * np.diag(np.diag(normal_eq) + 1e-6)
@@ -1201,39 +1230,47 @@ def _fit_tyre_outline(row: np.ndarray, e: _Edges) -> np.ndarray:
             p = p + np.linalg.solve(normal_eq, -(jac.T @ (weight * res)))
         except np.linalg.LinAlgError:
             return row
+        if not np.all(np.isfinite(p)):
+            return row
         p[3], p[5] = max(p[3], 0.3), max(p[5], 0.3)
+        p[2] = max(p[2], p[3])
     new_a, new_b = p[2] + p[5], p[3] + p[5]
     if not (new_a > new_b > 0.5) or abs(new_a - a) > 0.35 * a or new_b > 2.5 * b + 2.0:
         return row
-
-    def backed(q: np.ndarray) -> int:
-        r, _, normal, _, _ = _outline_residuals(q, pts)
-        return int(np.sum((np.abs(r) <= tol)
-                          & (polarity * np.sum(unit * normal, axis=1) >= OUTLINE_MIN_ALIGNMENT)))
-    if backed(p) < backed(np.array([cx, cy, a, b, ang, 0.0])):
+    backing = _outline_backing(p, pts, unit, polarity)
+    if backing < OUTLINE_MIN_PIXELS or backing <= _outline_backing(pick, pts, unit, polarity):
         return row
     return np.array([p[0], p[1], new_a, new_b, p[4]])
 
 
 def _outlines_within_box(geo: np.ndarray, support: np.ndarray, visible: np.ndarray,
-                         e: _Edges, box: np.ndarray, min_support: float) -> np.ndarray:
-    """geo with its thin, backed candidates that overshoot the box refitted as tyre outlines
-    (_fit_tyre_outline; the best OUTLINE_MAX_REFITS by support): an edge-on tyre's least-squares
-    ellipse is too long by enough to be refused by a box drawn tight around the tyre. The refit
-    starts shortened to the box (a thin ellipse's bounds scale with its semi-major), or where
-    that one is refused, from the candidate itself."""
-    over = ((geo[:, 3] < OUTLINE_MAX_RATIO * geo[:, 2]) & (visible >= 0.5)
-            & (support >= 0.8 * min_support) & (_box_overshoot(geo, box) > MAX_BOX_OVERSHOOT))
-    if not over.any():
-        return geo
-    geo = geo.copy()
+                         e: _Edges, box: np.ndarray, min_support: float
+                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(geo, support, visible) with the thin, backed candidates that overshoot the box
+    refitted as tyre outlines (_fit_tyre_outline; the best OUTLINE_MAX_REFITS by support) and
+    scored again: an edge-on tyre's least-squares ellipse is too long by enough to be refused by
+    a box drawn tight around the tyre. The refit starts shortened to the box (a thin ellipse's
+    bounds scale with its semi-major), or where that one is refused, from the candidate."""
     overshoot = _box_overshoot(geo, box)
+    over = ((geo[:, 3] < OUTLINE_MAX_RATIO * geo[:, 2]) & (visible >= 0.5)
+            & (support >= 0.8 * min_support) & (overshoot > MAX_BOX_OVERSHOOT))
+    if not over.any():
+        return geo, support, visible
+    geo, support, visible = geo.copy(), support.copy(), visible.copy()
+    refitted = []
     for k in np.flatnonzero(over)[np.argsort(-support[over])][:OUTLINE_MAX_REFITS]:
-        start = geo[k].copy()
+        candidate = geo[k].copy()
+        start = candidate.copy()
         start[2] = max(start[2] / overshoot[k], start[3] / OUTLINE_MAX_RATIO)
         refit = _fit_tyre_outline(start, e)
-        geo[k] = refit if refit is not start else _fit_tyre_outline(geo[k], e)
-    return geo
+        if refit is start:  # refused (it returns the very row it was given)
+            refit = _fit_tyre_outline(candidate, e)
+        if refit is not candidate:
+            geo[k] = refit
+            refitted.append(k)
+    if refitted:
+        support[refitted], visible[refitted] = _support(geo[refitted], e)
+    return geo, support, visible
 
 
 def _tyre_minor(a_in, b_in, a_out):
@@ -1483,8 +1520,8 @@ def fit_wheel_ellipse_detailed(image: np.ndarray, box, params: EllipseFitParams 
     # Box prior: the ellipse's bounding box should overlap the detection box.
     box_work = np.array([(x_min - cx0) * sx, (y_min - cy0) * sy,
                          (x_max - cx0) * sx, (y_max - cy0) * sy])
-    scored.geo = _outlines_within_box(scored.geo, scored.support, scored.visible, e, box_work,
-                                      params.min_support)
+    scored.geo, scored.support, scored.visible = _outlines_within_box(
+        scored.geo, scored.support, scored.visible, e, box_work, params.min_support)
     iou, fits = _fits_box(scored.geo, scored.visible, box_work)
     # The best support x box IoU among candidates that could be picked (0 when none).
     best_prior = float(np.max(np.where(fits, scored.support * iou, 0.0), initial=0.0))
@@ -1504,7 +1541,8 @@ def fit_wheel_ellipse_detailed(image: np.ndarray, box, params: EllipseFitParams 
     top = top[_cluster(geo[top], prior[top])[:N_REFINED]]
     geo, support, iou = geo[top], support[top], iou[top]
     geo, support, residual, visible = _refine_batch(geo, support, e, tol=1.5)
-    geo = _outlines_within_box(geo, support, visible, e, box_work, params.min_support)
+    geo, support, visible = _outlines_within_box(geo, support, visible, e, box_work,
+                                                 params.min_support)
     iou, fits = _fits_box(geo, visible, box_work)
     score = support * iou / (1.0 + RESIDUAL_WEIGHT * residual)
     backed = ((support >= params.min_support)
@@ -1554,6 +1592,7 @@ def fit_wheel_ellipse_detailed(image: np.ndarray, box, params: EllipseFitParams 
     if stretched is not None:
         final, final_support = stretched[0], final_support * stretched[1]
     else:
+        # Support and residual stay those of the pick, the least-squares fit to the same band.
         final = _fit_tyre_outline(final, e)
     ellipse = _to_ellipse(final, scale, (cx0, cy0))
     labelled = isinstance(box, WheelDetection)

@@ -101,8 +101,8 @@ class BagMessage:
         current, _ = typestore().generate_msgdef(self.msgtype, ros_version=2)
         if self.schema.decode(errors='replace').strip() == current.strip():
             return ''
-        return (f'; the bag was written with a different {self.msgtype} definition than the '
-                f'installed one: convert or record it again with this version')
+        return (f'; the bag stores a different {self.msgtype} definition than the installed one '
+                f'(it may have been written with an older version: convert or record it again)')
 
 
 class BagWriter:
