@@ -1321,11 +1321,11 @@ def _grow_to_tyre(row: np.ndarray, e: _Edges, box: np.ndarray
                        for ga, gb in zip(grown_a, grown_b)])
     if not within.any():
         return None
-    scales, grown_a, grown_b = (np.r_[1.0, v[within]] for v in (scales, grown_a, grown_b))
-    grown_a[0], grown_b[0] = a, b
+    scales = scales[within]
+    # Row 0 is the pick itself, then the grown outlines.
+    ga, gb = np.r_[a, grown_a[within]][:, None], np.r_[b, grown_b[within]][:, None]
     t = np.linspace(0.0, 2 * np.pi, 64, endpoint=False)
     ca, sa = math.cos(ang), math.sin(ang)
-    ga, gb = grown_a[:, None], grown_b[:, None]
     cos_t, sin_t = np.cos(t)[None], np.sin(t)[None]
     px = cx + cos_t * ca * ga - sin_t * sa * gb
     py = cy + cos_t * sa * ga + sin_t * ca * gb
@@ -1351,7 +1351,6 @@ def _grow_to_tyre(row: np.ndarray, e: _Edges, box: np.ndarray
         return None
     polarity = 1.0 if at_pick <= 0.0 else -1.0
     signed = polarity * step[1:]
-    scales, grown_a, grown_b = scales[1:], grown_a[1:], grown_b[1:]
     # Median over the perimeter: robust to the rider's leg or the frame crossing the tyre.
     strength = np.nanmedian(signed, axis=1)
     k = int(np.argmax(strength))

@@ -6,8 +6,8 @@ computed here from the scene geometry without rendering images: each wheel is th
 circle from the renderer's own geometry (render.cyclist_wheel_circles: lean and steering
 included), projected exactly as the renderer's outline of the tyre (CameraModel.project_tyre: a
 torus of the tread's width); its visible fraction counts only the image border. With
-render_truth the renderer's own per-frame truth is used, which also counts occlusion by riders and other cyclists (slower:
-every frame is rendered).
+render_truth the renderer's own per-frame truth is used, which also counts occlusion by riders
+and other cyclists (slower: every frame is rendered).
 Bags: /ground_truth/ellipses (with the wheel labels), /ground_truth/states,
 /ground_truth/collisions, /vehicle/odometry and /camera/camera_info; or the wheel detector + ellipse fitter on
 /camera/image_raw for --source pipeline.

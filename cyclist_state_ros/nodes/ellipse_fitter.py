@@ -121,9 +121,7 @@ class EllipseFitterNode(Node):
                 self.diagnostics.count_error('fit_error', f'box {index} at {stamp}: {exc!r}')
                 continue
             if fitted is not None:
-                fitted.detection_index = index
-                fitted.wheel = box.wheel
-                fitted.cyclist_index = box.cyclist_index
+                fitted.detection_index = index  # wheel and cyclist_index come with the box
                 ellipses.append(fitted)
         self.publisher.publish(conversions.ellipses_to_msg(image_msg.header, ellipses))
         if self.get_parameter('debug_image').value:

@@ -256,7 +256,8 @@ THIN_WHEEL_RATIO = 0.35
 
 
 def _focus_wheel(boxes: np.ndarray, thin_focus: float, rng: np.random.Generator) -> int:
-    """Index into boxes of the wheel a crop centres on: uniform, thin boxes weighted 1 + thin_focus."""
+    """Index into boxes of the wheel a crop centres on: uniform, thin boxes weighted
+    1 + thin_focus."""
     if thin_focus <= 0.0:
         return int(rng.integers(len(boxes)))
     w, h = boxes[:, 2] - boxes[:, 0], boxes[:, 3] - boxes[:, 1]

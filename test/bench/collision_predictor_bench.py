@@ -5,9 +5,9 @@
 
 Target (issue 6): <= 2 ms per update per cyclist (tracker step: geometry, pairing, association,
 filter update; plus prediction, TTC, probability and hysteresis) on the 2-core development machine.
-Scenes are crossing cyclists (test/collision_sim.py: tyre outlines, CameraModel.project_tyre) plus 1 px noise, the
-packaged parameters (config/collision_predictor.param.yaml). The machine is shared: the load
-average is printed; compare runs only at similar load.
+Scenes are crossing cyclists (test/collision_sim.py: tyre outlines, CameraModel.project_tyre)
+plus 1 px noise, the packaged parameters (config/collision_predictor.param.yaml). The machine is
+shared: the load average is printed; compare runs only at similar load.
 """
 from __future__ import annotations
 
