@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Regenerate bags/ from the project's own renderer: synth (procedural backgrounds only, so the bags
-# carry no third-party images) -> tdcb2bag. Deterministic: same seeds, same bags.
+# carry no third-party images) -> tdcb2bag. Deterministic: same seeds, same messages (the CDR
+# serialiser leaves its alignment padding bytes unset, so the files may differ byte for byte).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 CLI=.venv/bin/cyclist-state

@@ -19,7 +19,7 @@ from cyclist_state_ros.data.bag import BagReader
 
 ROOT = Path(__file__).resolve().parents[1]
 CLI = [sys.executable, '-m', 'cyclist_state_ros.cli']
-BAGS = sorted(p for p in (ROOT / 'bags').iterdir() if (p / 'metadata.yaml').is_file())
+BAGS = sorted(p for p in (ROOT / 'bags').glob('*') if (p / 'metadata.yaml').is_file())
 
 
 def ground_truth_contact_ns(bag: Path) -> int | None:
@@ -51,7 +51,8 @@ def process_alive(pid: int) -> bool:
 
 def test_sample_bags_exist():
     names = {b.name for b in BAGS}
-    assert {'crossing_collision', 'crossing_clear', 'same_direction'} <= names
+    assert {'crossing_collision', 'crossing_clear', 'same_direction'} <= names, \
+        'no sample bags in bags/: `make test` renders them (scripts/make_sample_bags.sh)'
     assert any(ground_truth_contact_ns(b) is not None for b in BAGS)
 
 

@@ -36,6 +36,9 @@ def run(args: argparse.Namespace) -> int:
     from cyclist_state_ros.graph_run import GraphRun, RunOptions
 
     bag = None if args.live else (args.bag or bags_dir() / DEFAULT_BAG)
+    if not args.live and args.bag is None and not bag.exists():
+        raise FileNotFoundError(f'{bag}: the sample bags are not rendered yet: run `make run`, or '
+                                'scripts/make_sample_bags.sh, or give --bag')
     options = RunOptions(bag=bag, rate=args.rate, record=args.record, params=args.params,
                          log_dir=args.log_dir, ready_timeout_s=args.ready_timeout,
                          debug_image=args.debug_image, video=args.video)
