@@ -98,8 +98,9 @@
       use_lean_turn_rate: true       # any filter: the yaw rate the bicycle's lean shows is the observed turn rate (a turning filter's own in its place) when it stands out from the rider's weave
       lean_window: 2                 # recent lean yaw rates averaged [1, 10]
       lean_weave_window: 20          # frames before them that measure the rider's own weave [4, 30]
-      lean_weave_frames: 10          # of those, at least this many before a lean turn is called (<= lean_weave_window) [3, 30]
+      lean_weave_frames: 5           # of those, at least this many before a lean turn is called (<= lean_weave_window) [3, 30]
       lean_weave_gate: 2.0           # an observed turn rate must exceed this many times the weave [0, 10]
+      lean_swing_gate: 1.0           # a lean turn's heading change must exceed this many times the weave's largest swing [0, 10]
       seed: 0                        # random seed of the motion hypotheses [0, 2.14748e+09]
     ego:
       length: 4.7                    # ego vehicle length (m) [1, 20]

@@ -51,6 +51,21 @@ def test_hysteresis_raises_after_frames_and_holds():
     assert levels[-1] == LEVEL_NONE
 
 
+def test_each_level_counts_its_own_run_of_frames():
+    """A CAUTION frame before two WARNING frames shows CAUTION, then WARNING at the second of
+    them (not two frames later); a WARNING frame between CAUTIONs shows only CAUTION."""
+    params = CollisionParams(raise_frames=2, p_caution=0.15, ttc_caution_s=3.0, p_warning=0.55,
+                             ttc_warning_s=2.6, p_critical=0.95, ttc_critical_s=0.5)
+    ramp = [(0.3, 2.8), (0.8, 2.4), (0.8, 2.3), (0.8, 2.2)]  # raw C, W, W, W
+    h = WarningHysteresis(params)
+    assert [h.update('a', 0.1 * k, p, ttc) for k, (p, ttc) in enumerate(ramp)] == \
+        [LEVEL_NONE, LEVEL_CAUTION, LEVEL_WARNING, LEVEL_WARNING]
+    h = WarningHysteresis(params)
+    flicker = [(0.3, 2.8), (0.8, 2.4), (0.3, 2.8), (0.3, 2.8)]  # raw C, W, C, C
+    assert max(h.update('a', 0.1 * k, p, ttc) for k, (p, ttc) in enumerate(flicker)) == \
+        LEVEL_CAUTION
+
+
 def test_single_frame_spike_never_shows():
     h = WarningHysteresis(CollisionParams(raise_frames=2))
     levels = [h.update('a', 0.1 * k, p, 0.5) for k, p in enumerate([0.0, 0.99, 0.0, 0.0])]
@@ -270,7 +285,8 @@ def test_kerb_stop_brakes_smoothly_to_a_stop_before_the_kerb():
 
 def test_observed_turn_rate_warns_a_turning_cyclist_earlier():
     """The constant-velocity Kalman carries a clear recent heading change over the horizon:
-    turn_across cyclists are warned earlier than with the turn ignored."""
+    turn_across cyclists are warned earlier than with the turn ignored (the lean cue, which
+    mostly calls these turns first, off: this is the heading's own rule)."""
     from dataclasses import replace
     from cyclist_state_ros.core.camera import tdcb_default_camera
     from cyclist_state_ros.core.collision_metrics import run_sequence
@@ -286,7 +302,8 @@ def test_observed_turn_rate_warns_a_turning_cyclist_earlier():
         seq = truth_to_sequence(truth, camera, 1.0, 0.3, np.random.default_rng(seed))
         for use in (True, False):
             result = run_sequence(seq, tracker_params,
-                                  replace(collision_params, use_observed_turn_rate=use))
+                                  replace(collision_params, use_observed_turn_rate=use,
+                                          use_lean_turn_rate=False))
             (lead,) = result.lead_times.values()
             leads[use].append(-1.0 if lead is None else lead)
     assert sum(leads[True]) > sum(leads[False]) + 0.5, leads
@@ -323,17 +340,20 @@ def test_a_leaning_rider_turning_across_is_warned_before_its_heading_changes(fil
     assert with_lean <= without - 0.2
 
 
-@pytest.mark.parametrize('scenario, seed', [('same_direction', 10), ('oncoming', 22),
-                                            ('oncoming', 213)])
-def test_a_weaving_rider_is_not_a_turn(scenario, seed):
+@pytest.mark.parametrize('scenario, seed, filter_name', [
+    ('same_direction', 10, 'kalman'), ('oncoming', 22, 'kalman'), ('oncoming', 213, 'kalman'),
+    ('same_direction', 10, 'particle')])
+def test_a_weaving_rider_is_not_a_turn(scenario, seed, filter_name):
     """Renderer riders whose weave swings their yaw rate by up to 1 rad/s (more than a turn's),
-    seen from a new track on: no swing is taken for a turn toward the car."""
+    seen from a new track on: no swing is taken for a turn toward the car. (same_direction_10
+    reaches WARNING with lean_weave_frames 5 when a swing's heading change is not compared
+    with the weave's earlier swings, lean_swing_gate 0.)"""
     from cyclist_state_ros.core.collision_metrics import run_sequence
     from cyclist_state_ros.data.collision_eval_data import synthetic_jobs
     seq = synthetic_jobs(1, seed, scenario, 60, 10.0, 2048, 1024, 1.0, 0.3,
                          np.random.default_rng(seed))[0]()
     assert not seq.collides
-    tracker_params, collision_params = load_predictor_params().with_filter('kalman')
+    tracker_params, collision_params = load_predictor_params().with_filter(filter_name)
     result = run_sequence(seq, tracker_params, collision_params)
     assert result.max_level <= LEVEL_CAUTION
 
@@ -381,6 +401,31 @@ def test_a_turning_filters_own_turn_within_the_weave_is_dropped():
     assert observed_turn_rate(track(0.6, turning), params) == (0.0, 0.0, False)
     young = LeanTurn(omega=0.0, sigma=0.05, weave=0.2, weave_frames=3)  # weave not yet seen
     assert observed_turn_rate(track(0.3, young), params) == (0.0, 0.0, False)
+
+
+def test_a_lean_turn_must_turn_the_heading_more_than_the_weaves_swings():
+    """A lean yaw rate beyond the weave's spread is still a swing of it while the heading change
+    of its run (swing) is not more than lean_swing_gate x the weave's largest swing; once its
+    heading has turned more, it is a turn (a weave's swings alternate, a turn's keeps growing)."""
+    from types import SimpleNamespace
+    from cyclist_state_ros.core.collision import observed_turn_rate
+    from cyclist_state_ros.core.tracking import LeanTurn
+
+    def track(lean: LeanTurn):  # a turning filter (not constant velocity) turning at 0
+        motion = SimpleNamespace(omega=np.array([0.0]))
+        return SimpleNamespace(filter=SimpleNamespace(mean_motion=lambda: motion),
+                               lean_turn_rate=lambda *_: lean)
+    params = CollisionParams(lean_swing_gate=1.0)
+    assert params.lean_weave_frames <= 10
+    swinging = LeanTurn(omega=0.4, sigma=0.05, weave=0.12, weave_frames=12, swing=0.08,
+                        weave_swing=0.10)
+    assert observed_turn_rate(track(swinging), params)[0] == 0.0
+    turning = LeanTurn(omega=0.4, sigma=0.05, weave=0.12, weave_frames=12, swing=0.12,
+                       weave_swing=0.10)
+    assert observed_turn_rate(track(turning), params) == (pytest.approx(0.4), 0.05, True)
+    # lean_swing_gate 0: the rate rules alone, as before the swing was measured.
+    assert observed_turn_rate(track(swinging), CollisionParams(lean_swing_gate=0.0))[0] == \
+        pytest.approx(0.4)
 
 
 @pytest.mark.parametrize('min_lead', [1.0, 1.5])

@@ -402,6 +402,30 @@ def test_lean_turn_rate_tells_a_turn_from_a_weave():
     assert abs(swing.omega) > 0.3 and swing.weave > 0.25
 
 
+def test_lean_swing_is_the_heading_change_of_the_run_and_of_the_weaves_largest():
+    """swing: the current run of leans to one side integrated over time (rad); weave_swing: the
+    largest such run before it, where a weave's alternate and a steady ride's are noise."""
+    rng = np.random.default_rng(1)
+    turn = _track_with_leans(np.concatenate([rng.normal(0.0, 0.05, 20), np.full(6, 0.35)]))
+    lean = turn.lean_turn_rate(window=2, weave_window=20)
+    assert 0.21 - 1e-9 <= lean.swing <= 0.21 + 0.02  # 6 frames x 0.1 s x 0.35 rad/s (+ noise)
+    assert lean.weave_swing < 0.03
+    # A weave at the top of a swing: half a swing so far, its earlier full swings larger.
+    t = 0.1 * np.arange(36)
+    weave = _track_with_leans(0.5 * np.cos(math.pi * (t - t[-1])))  # period 2 s, at its top
+    swing = weave.lean_turn_rate(window=2, weave_window=20)
+    full = 0.5 * 2 / math.pi * 1.0  # a half period's integral of the yaw rate
+    assert swing.weave_swing == pytest.approx(full, rel=0.15)
+    assert abs(swing.swing) < 0.75 * swing.weave_swing
+    # Frames missed in between count by their time, up to 0.3 s a gap.
+    gappy = _track_with_leans(np.full(4, 0.3))
+    times = [0.0, 0.1, 0.4, 1.4]
+    gappy.lean_history = type(gappy.lean_history)(
+        [(tk, w, s_) for tk, (_, w, s_) in zip(times, gappy.lean_history)])
+    gappy.life.last_update_time = 1.4
+    assert gappy.lean_turn_rate().swing == pytest.approx(0.3 * (0.1 + 0.1 + 0.3 + 0.3))
+
+
 def test_lean_turn_rate_needs_a_lean_this_frame_and_history_for_the_weave():
     track = _track_with_leans(np.full(5, 0.3))
     track.life.last_update_time += 0.1  # updated since, without a lean

@@ -10,7 +10,7 @@ when the mean path collides, else the median among colliding hypotheses (+inf wh
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 import math
 
 import numpy as np
@@ -64,8 +64,11 @@ class CollisionParams:
     use_lean_turn_rate: bool = True
     lean_window: int = 2
     lean_weave_window: int = 20
-    lean_weave_frames: int = 10
+    lean_weave_frames: int = 5
     lean_weave_gate: float = 2.0
+    # ... and the heading change of its run of leans to one side must exceed lean_swing_gate
+    # (0-10) times the largest of the earlier runs' (a weave's swings alternate, a turn's grows).
+    lean_swing_gate: float = 1.0
     seed: int = 0                     # random seed of the hypotheses
 
     def __post_init__(self) -> None:
@@ -186,7 +189,10 @@ def observed_turn_rate(track: Track, params: CollisionParams) -> tuple[float, fl
         return (math.copysign(1.0, w) * lean.omega
                 < abs(w) - params.turn_significance * math.hypot(lean.sigma, sigma))
     cv = isinstance(track.filter, ConstantVelocityKalman)
-    if lean.weave_frames >= params.lean_weave_frames and clear(lean.omega, lean.sigma):
+    outswings = (params.lean_swing_gate <= 0.0
+                 or abs(lean.swing) > params.lean_swing_gate * lean.weave_swing)
+    if (lean.weave_frames >= params.lean_weave_frames and clear(lean.omega, lean.sigma)
+            and outswings):
         # The lean is the yaw rate now; the heading's slope lags a turn's start.
         return clipped(lean.omega), lean.sigma, not cv
     if cv and params.use_observed_turn_rate:
@@ -265,16 +271,17 @@ class _LevelState:
     shown: int = LEVEL_NONE
     shown_since: float = -math.inf
     support_time: float = -math.inf
-    pending: int = LEVEL_NONE
-    pending_count: int = 0
+    # Frames in a row each level's raw condition has held (index = level; 0 unused).
+    runs: list[int] = field(default_factory=lambda: [0] * (LEVEL_CRITICAL + 1))
 
 
 class WarningHysteresis:
     """Per-cyclist shown levels: raised after raise_frames frames, lowered after hold_s unsupported.
 
-    A higher level is shown once its raw condition held raise_frames frames in a row (the lowest
-    level reached in that run). A shown level is kept while the relaxed condition (thresholds
-    loosened by p_hysteresis and ttc_hysteresis_s) supports it, and for hold_s after that.
+    A higher level is shown once its raw condition held raise_frames frames in a row (each level
+    counts its own run: a CAUTION frame before them does not delay a WARNING). A shown level is
+    kept while the relaxed condition (thresholds loosened by p_hysteresis and ttc_hysteresis_s)
+    supports it, and for hold_s after that.
     """
 
     def __init__(self, params: CollisionParams) -> None:
@@ -287,14 +294,13 @@ class WarningHysteresis:
         p = self.params
         st = self.states.setdefault(cyclist_id, _LevelState())
         raw = min(raw_level(probability, ttc, p), max_level)
+        for level in range(LEVEL_CAUTION, LEVEL_CRITICAL + 1):
+            st.runs[level] = st.runs[level] + 1 if raw >= level else 0
         if raw > st.shown:
-            st.pending_count += 1
-            st.pending = raw if st.pending_count == 1 else min(st.pending, raw)
-            if st.pending_count >= p.raise_frames:
-                st.shown, st.shown_since, st.support_time = st.pending, time, time
-                st.pending_count = 0
-        else:
-            st.pending_count = 0
+            held = [level for level in range(st.shown + 1, raw + 1)
+                    if st.runs[level] >= p.raise_frames]
+            if held:
+                st.shown, st.shown_since, st.support_time = max(held), time, time
         relaxed = raw_level(probability, ttc, p, p.p_hysteresis, p.ttc_hysteresis_s)
         if relaxed >= st.shown:
             st.support_time = time

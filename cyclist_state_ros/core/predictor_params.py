@@ -149,6 +149,8 @@ PARAMETERS: list[ParamSpec] = [
        'of those, at least this many before a lean turn is called (<= lean_weave_window)'),
     _p('collision', 'lean_weave_gate', 0.0, 10.0,
        'an observed turn rate must exceed this many times the weave'),
+    _p('collision', 'lean_swing_gate', 0.0, 10.0,
+       "a lean turn's heading change must exceed this many times the weave's largest swing"),
     _p('collision', 'seed', 0, 2 ** 31 - 1, 'random seed of the motion hypotheses'),
     _p('ego', 'length', 1.0, 20.0, 'ego vehicle length (m)'),
     _p('ego', 'width', 0.5, 4.0, 'ego vehicle width (m)'),

@@ -789,12 +789,16 @@ def _inverse_variance_mean(values: np.ndarray, sigmas: np.ndarray) -> tuple[floa
 class LeanTurn:
     """A track's yaw rate from the bicycle's lean (rad/s; std inf without a lean this frame) and
     the rider's weave: the spread of the lean yaw rates in the frames before the current run of
-    leans to one side, beyond their noise (inf when fewer than 3), and how many frames that is."""
+    leans to one side, beyond their noise (inf when fewer than 3), and how many frames that is.
+    swing: the heading change the current run amounts to (rad, the integral of its yaw rates);
+    weave_swing: the largest of the earlier runs' in those frames (inf when fewer than 3)."""
 
     omega: float = 0.0
     sigma: float = math.inf
     weave: float = math.inf
     weave_frames: int = 0
+    swing: float = 0.0
+    weave_swing: float = math.inf
 
 
 @dataclass(frozen=True)
@@ -875,10 +879,13 @@ class Track:
             start -= 1
         first = max(start - weave_window, 0)
         before, noise = omegas[first:start], sigmas[first:start]
+        heading_change = omegas * _frame_spans(hist[:, 0])
+        swing = float(np.sum(heading_change[start:]))
         if len(before) < 3:
-            return LeanTurn(omega, sigma)
+            return LeanTurn(omega, sigma, swing=swing)
         weave = math.sqrt(max(float(np.var(before) - np.mean(noise ** 2)), 0.0))
-        return LeanTurn(omega, sigma, weave, len(before))
+        return LeanTurn(omega, sigma, weave, len(before), swing,
+                        _largest_run(heading_change[first:start], np.abs(before) > noise))
 
     def acceleration(self, window: int = 8, min_span_s: float = 0.3) -> tuple[float, float]:
         """Least-squares slope of the last `window` speeds and its std (0, inf when too few)."""
@@ -890,6 +897,26 @@ class Track:
             return 0.0, math.inf
         t, h = np.array(self.heading_history)[-max(window, 4):].T
         return _slope(list(zip(t, np.unwrap(h))), window, min_span_s)
+
+
+def _frame_spans(times: np.ndarray, max_span_s: float = 0.3) -> np.ndarray:
+    """The time each of a series' samples stands for (the gap since the one before; the first
+    takes the second's), capped where frames were missed for long."""
+    if len(times) < 2:
+        return np.full(len(times), 0.1)
+    gaps = np.diff(times)
+    return np.minimum(np.concatenate([gaps[:1], gaps]), max_span_s)
+
+
+def _largest_run(values: np.ndarray, significant: np.ndarray) -> float:
+    """Largest |sum| over the runs of significant values of one sign (0 when there are none)."""
+    best, total, sign = 0.0, 0.0, 0.0
+    for v, ok in zip(values, significant):
+        s = math.copysign(1.0, v) if ok else 0.0
+        total = total + v if (s != 0.0 and s == sign) else (v if s != 0.0 else 0.0)
+        sign = s
+        best = max(best, abs(total))
+    return best
 
 
 def _slope(history, window: int, min_span_s: float) -> tuple[float, float]:

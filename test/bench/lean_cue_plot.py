@@ -6,8 +6,10 @@ Two renderer scenes from the training seeds (ground-truth ellipses with 1 px noi
 a rider turning across the car's path (turn_across_10) and a weaving rider who never comes near
 it (same_direction_10). For the rider's track it plots the true yaw rate, the yaw rate the wheels'
 lean gives each frame, the slope of the track's heading (what the predictor had before), and the
-bar a turn must clear (min_observed_turn_rate or lean_weave_gate x the rider's weave); the
-first WARNING with and without the lean cue is marked. Prints the warning times.
+bar a turn must clear (min_observed_turn_rate or lean_weave_gate x the rider's weave; the
+lean's run must also turn the heading more than the weave's earlier swings did,
+lean_swing_gate, not drawn); the first WARNING with and without the lean cue is marked. Prints
+the warning times.
 """
 from __future__ import annotations
 
