@@ -416,7 +416,6 @@ def test_a_lean_turn_must_turn_the_heading_more_than_the_weaves_swings():
         return SimpleNamespace(filter=SimpleNamespace(mean_motion=lambda: motion),
                                lean_turn_rate=lambda *_: lean)
     params = CollisionParams(lean_swing_gate=1.0)
-    assert params.lean_weave_frames <= 10
     swinging = LeanTurn(omega=0.4, sigma=0.05, weave=0.12, weave_frames=12, swing=0.08,
                         weave_swing=0.10)
     assert observed_turn_rate(track(swinging), params)[0] == 0.0
@@ -447,6 +446,8 @@ def test_lean_parameters_that_could_never_call_a_lean_turn_are_refused():
     silently switch the lean turn off; a lean_window of 0 would average the whole history."""
     with pytest.raises(ValueError, match='lean_weave_frames'):
         CollisionParams(lean_weave_window=8, lean_weave_frames=10)
+    with pytest.raises(ValueError, match='lean_swing_gate'):
+        CollisionParams(lean_swing_gate=-1.0)
     with pytest.raises(ValueError, match='lean_window'):
         CollisionParams(lean_window=0)
     CollisionParams(lean_weave_window=10, lean_weave_frames=10)

@@ -1,4 +1,5 @@
 """Tracking: the three filters on exact projected wheels with noise, ego motion, bad time."""
+from collections import deque
 import math
 
 import numpy as np
@@ -419,11 +420,30 @@ def test_lean_swing_is_the_heading_change_of_the_run_and_of_the_weaves_largest()
     assert abs(swing.swing) < 0.75 * swing.weave_swing
     # Frames missed in between count by their time, up to 0.3 s a gap.
     gappy = _track_with_leans(np.full(4, 0.3))
-    times = [0.0, 0.1, 0.4, 1.4]
-    gappy.lean_history = type(gappy.lean_history)(
-        [(tk, w, s_) for tk, (_, w, s_) in zip(times, gappy.lean_history)])
+    gappy.lean_history = deque([(tk, w, s_) for tk, (_, w, s_) in
+                                zip([0.0, 0.1, 0.4, 1.4], gappy.lean_history)],
+                               maxlen=gappy.lean_history.maxlen)
     gappy.life.last_update_time = 1.4
     assert gappy.lean_turn_rate().swing == pytest.approx(0.3 * (0.1 + 0.1 + 0.3 + 0.3))
+
+
+def test_the_weaves_swing_is_its_runs_the_other_way_seen_whole():
+    """A weak frame in a turn splits its run, but the part before is not taken for the weave
+    (same sign); a swing the other way cut off by the start of the history counts twice what
+    was seen of it (it began before), a whole one as it is."""
+    rng = np.random.default_rng(2)
+    omegas = np.concatenate([rng.normal(0.0, 0.05, 20), np.full(10, 0.35)])
+    turn = _track_with_leans(omegas)
+    turn.lean_history[25] = (2.5, 0.02, 0.5)  # one frame's lean hardly seen
+    lean = turn.lean_turn_rate(window=2, weave_window=20)
+    assert lean.swing == pytest.approx(4 * 0.1 * 0.35)
+    assert lean.weave_swing < 0.03  # the noise's runs the other way, not the turn's first part
+    cut = _track_with_leans(np.concatenate([np.full(4, -0.4), np.full(4, 0.4)]))
+    assert cut.lean_turn_rate(window=2, weave_window=20).weave_swing == \
+        pytest.approx(2 * 4 * 0.1 * 0.4)
+    whole = _track_with_leans(np.concatenate([[0.0, 0.0], np.full(4, -0.4), np.full(4, 0.4)]))
+    assert whole.lean_turn_rate(window=2, weave_window=20).weave_swing == \
+        pytest.approx(4 * 0.1 * 0.4)
 
 
 def test_lean_turn_rate_needs_a_lean_this_frame_and_history_for_the_weave():

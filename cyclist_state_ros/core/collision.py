@@ -67,7 +67,8 @@ class CollisionParams:
     lean_weave_frames: int = 5
     lean_weave_gate: float = 2.0
     # ... and the heading change of its run of leans to one side must exceed lean_swing_gate
-    # (0-10) times the largest of the earlier runs' (a weave's swings alternate, a turn's grows).
+    # (0-10) times the largest of the runs the other way before it (a weave's swings alternate,
+    # a turn's heading change grows).
     lean_swing_gate: float = 1.0
     seed: int = 0                     # random seed of the hypotheses
 
@@ -81,6 +82,10 @@ class CollisionParams:
             raise ValueError('n_samples and raise_frames must be >= 1')
         if self.lean_window < 1:
             raise ValueError(f'lean_window must be >= 1, got {self.lean_window}')
+        if self.lean_weave_frames < 3 or self.lean_swing_gate < 0.0:
+            # Fewer than 3 frames measure no weave at all; a negative gate would pass anything.
+            raise ValueError(f'need lean_weave_frames >= 3 and lean_swing_gate >= 0, got '
+                             f'{self.lean_weave_frames}, {self.lean_swing_gate}')
         if self.lean_weave_frames > self.lean_weave_window:
             # The weave is counted within lean_weave_window: no lean turn could ever be called.
             raise ValueError(f'need lean_weave_frames <= lean_weave_window, got '
@@ -189,8 +194,8 @@ def observed_turn_rate(track: Track, params: CollisionParams) -> tuple[float, fl
         return (math.copysign(1.0, w) * lean.omega
                 < abs(w) - params.turn_significance * math.hypot(lean.sigma, sigma))
     cv = isinstance(track.filter, ConstantVelocityKalman)
-    outswings = (params.lean_swing_gate <= 0.0
-                 or abs(lean.swing) > params.lean_swing_gate * lean.weave_swing)
+    outswings = (params.lean_swing_gate <= 0.0 or math.copysign(1.0, lean.omega) * lean.swing
+                 > params.lean_swing_gate * lean.weave_swing)
     if (lean.weave_frames >= params.lean_weave_frames and clear(lean.omega, lean.sigma)
             and outswings):
         # The lean is the yaw rate now; the heading's slope lags a turn's start.

@@ -884,8 +884,13 @@ class Track:
         if len(before) < 3:
             return LeanTurn(omega, sigma, swing=swing)
         weave = math.sqrt(max(float(np.var(before) - np.mean(noise ** 2)), 0.0))
+        # The weave's swings are the runs the other way (a weave alternates; a same-sign run
+        # before a weak frame may be this very turn), counted in full where they reach back
+        # before the window (one cut off by the start of the history, twice what was seen).
+        other_way = (np.sign(omegas[:start]) == -math.copysign(1.0, omega)) & \
+            (np.abs(omegas[:start]) > sigmas[:start])
         return LeanTurn(omega, sigma, weave, len(before), swing,
-                        _largest_run(heading_change[first:start], np.abs(before) > noise))
+                        _largest_swing(heading_change[:start], other_way, first))
 
     def acceleration(self, window: int = 8, min_span_s: float = 0.3) -> tuple[float, float]:
         """Least-squares slope of the last `window` speeds and its std (0, inf when too few)."""
@@ -900,22 +905,31 @@ class Track:
 
 
 def _frame_spans(times: np.ndarray, max_span_s: float = 0.3) -> np.ndarray:
-    """The time each of a series' samples stands for (the gap since the one before; the first
-    takes the second's), capped where frames were missed for long."""
+    """The time each of a series' samples stands for: the gap since the one before (the first
+    takes the second's), capped where frames were missed for long (swings are only compared
+    with each other, so the cap only keeps one long gap from outweighing a swing)."""
     if len(times) < 2:
-        return np.full(len(times), 0.1)
+        return np.full(len(times), max_span_s)
     gaps = np.diff(times)
     return np.minimum(np.concatenate([gaps[:1], gaps]), max_span_s)
 
 
-def _largest_run(values: np.ndarray, significant: np.ndarray) -> float:
-    """Largest |sum| over the runs of significant values of one sign (0 when there are none)."""
-    best, total, sign = 0.0, 0.0, 0.0
-    for v, ok in zip(values, significant):
-        s = math.copysign(1.0, v) if ok else 0.0
-        total = total + v if (s != 0.0 and s == sign) else (v if s != 0.0 else 0.0)
-        sign = s
-        best = max(best, abs(total))
+def _largest_swing(values: np.ndarray, in_run: np.ndarray, first: int) -> float:
+    """Largest |sum| over the runs of in_run values that reach index `first` or later (0 when
+    there are none). A run from index 0 may have begun before the history: as much again as
+    was seen is taken for its unseen part (half a run seen is the median, at a random phase)."""
+    best = 0.0
+    k, n = 0, len(values)
+    while k < n:
+        if not in_run[k]:
+            k += 1
+            continue
+        end = k
+        while end < n and in_run[end]:
+            end += 1
+        if end > first:
+            best = max(best, abs(float(np.sum(values[k:end]))) * (2.0 if k == 0 else 1.0))
+        k = end
     return best
 
 
