@@ -5,6 +5,9 @@ from __future__ import annotations
 
 from collections import Counter, deque
 from contextlib import contextmanager
+import os
+import sys
+import threading
 import time
 from typing import Callable, Iterator, Type
 
@@ -14,6 +17,7 @@ import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.qos import (HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data)
 from sensor_msgs.msg import Image
@@ -243,6 +247,11 @@ class StageDiagnostics:
 
 # --- main -----------------------------------------------------------------------------------
 
+# A node process still shutting down this long after its spin ended exits anyway: tearing down
+# DDS can block (e.g. on a peer that died with the launcher), and no node may outlive it.
+SHUTDOWN_GRACE_S = 10.0
+
+
 @contextmanager
 def node_session(make_node: Callable[[], Node], args: list[str] | None = None) -> Iterator[Node]:
     """rclpy.init, one node, and a clean shutdown however the block ends (Ctrl-C included)."""
@@ -253,14 +262,33 @@ def node_session(make_node: Callable[[], Node], args: list[str] | None = None) -
         yield node
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except _rclpy.RCLError:
+        # A callback running when SIGTERM or Ctrl-C shut the context down cannot publish on it
+        # any more: that is the shutdown, not a failure of the node.
+        if rclpy.ok():
+            raise
     finally:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
 
 
+def _exit_if_shutdown_hangs(grace_s: float) -> None:
+    """Arm a daemon timer that ends the process after grace_s (it dies with a prompt exit)."""
+    def force_exit() -> None:
+        sys.stderr.write(f'shutdown did not finish within {grace_s:.0f} s; exiting\n')
+        sys.stderr.flush()
+        os._exit(1)
+    timer = threading.Timer(grace_s, force_exit)
+    timer.daemon = True
+    timer.start()
+
+
 def run_node(node_cls: Type[Node], args: list[str] | None = None) -> int:
-    """main() of every node: spin until Ctrl-C or external shutdown."""
+    """main() of every node (its own process): spin until Ctrl-C or external shutdown."""
     with node_session(node_cls, args) as node:
-        rclpy.spin(node)
+        try:
+            rclpy.spin(node)
+        finally:
+            _exit_if_shutdown_hangs(SHUTDOWN_GRACE_S)
     return 0
