@@ -791,7 +791,8 @@ class LeanTurn:
     the rider's weave: the spread of the lean yaw rates in the frames before the current run of
     leans to one side, beyond their noise (inf when fewer than 3), and how many frames that is.
     swing: the heading change the current run amounts to (rad, the integral of its yaw rates);
-    weave_swing: the largest of the earlier runs' in those frames (inf when fewer than 3)."""
+    weave_swing: the largest of the runs the other way reaching into those frames (inf when
+    fewer than 3)."""
 
     omega: float = 0.0
     sigma: float = math.inf
