@@ -1145,7 +1145,8 @@ class _OutlineTerms:
 
     side: np.ndarray      # signed distance to the outline, outward + (px)
     side_jac: np.ndarray  # (N, 6)
-    side_agrees: np.ndarray  # gradient along the outline's normal there (the pick's polarity)
+    alignment: np.ndarray    # unit gradient . the outline's outward normal there
+    side_agrees: np.ndarray  # alignment, signed by the polarity, >= OUTLINE_MIN_ALIGNMENT
     tip: np.ndarray       # along-axis distance beyond the outline's end, |u| - (a_c + t) (px)
     tip_jac: np.ndarray   # (N, 6)
     at_tip: np.ndarray    # near an end, across the band, gradient along the axis
@@ -1166,14 +1167,15 @@ def _outline_terms(p: np.ndarray, pts: np.ndarray, unit: np.ndarray, polarity: f
     ones = np.ones(len(u))
     side_jac = np.stack([-ngx, -ngy, -nlx * qx / ac, -nly * qy / bc, nlx * qy - nly * qx,
                          -ones], axis=1)
-    agrees = polarity * (unit[:, 0] * ngx + unit[:, 1] * ngy) >= OUTLINE_MIN_ALIGNMENT
+    alignment = unit[:, 0] * ngx + unit[:, 1] * ngy
+    agrees = polarity * alignment >= OUTLINE_MIN_ALIGNMENT
     su = np.where(u < 0, -1.0, 1.0)
     along = polarity * su * (unit[:, 0] * c + unit[:, 1] * s)
     at_tip = ((np.abs(u) >= (1.0 - OUTLINE_TIP_REACH) * ac) & (np.abs(v) <= bc + t + OUTLINE_TOL)
               & (along >= OUTLINE_MIN_ALIGNMENT))
     tip = np.abs(u) - (ac + t)
     tip_jac = np.stack([-su * c, -su * s, -ones, 0.0 * ones, su * v, -ones], axis=1)
-    return _OutlineTerms(side, side_jac, agrees, tip, tip_jac, at_tip)
+    return _OutlineTerms(side, side_jac, alignment, agrees, tip, tip_jac, at_tip)
 
 
 def _outline_backing(p: np.ndarray, pts: np.ndarray, unit: np.ndarray, polarity: float) -> int:
@@ -1208,9 +1210,12 @@ def _fit_tyre_outline(row: np.ndarray, e: _Edges) -> np.ndarray:
     unit = grads / (np.hypot(grads[:, 0], grads[:, 1])[:, None] + 1e-12)
     tol = OUTLINE_TOL
     pick = np.array([cx, cy, a, max(b, 0.3), ang, 0.0])
-    # The outline's polarity (dark tyre on a lighter road or the reverse), from the pick.
-    both = [_outline_terms(pick, pts, unit, sign) for sign in (1.0, -1.0)]
-    backed_by = [int(np.sum(t.side_agrees & (np.abs(t.side) <= tol))) for t in both]
+    # The outline's polarity (dark tyre on a lighter road or the reverse), from the pick: the
+    # sign of gradient along its normal that more of the edge pixels on it agree with.
+    at_pick = _outline_terms(pick, pts, unit, 1.0)
+    on_pick = np.abs(at_pick.side) <= tol
+    backed_by = [int(np.sum(on_pick & (sign * at_pick.alignment >= OUTLINE_MIN_ALIGNMENT)))
+                 for sign in (1.0, -1.0)]
     polarity = 1.0 if backed_by[0] >= backed_by[1] else -1.0
     p = np.array([cx, cy, a - 0.5 * b, 0.5 * b, ang, 0.5 * b])
     for it in range(OUTLINE_ITERATIONS):
