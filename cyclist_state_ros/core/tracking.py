@@ -874,7 +874,9 @@ class Track:
         omega, sigma = _inverse_variance_mean(omegas[-window:], sigmas[-window:])
         # A turn is a run of leans to one side: its own yaw rates are not the weave. A weave's
         # run is the current half swing, with the swings the other way before it.
-        along = (np.sign(omegas) == math.copysign(1.0, omega)) & (np.abs(omegas) > sigmas)
+        significant = np.abs(omegas) > sigmas
+        side = np.sign(omegas) * math.copysign(1.0, omega)  # +1 this way, -1 the other
+        along = significant & (side > 0)
         start = len(omegas) - window
         while start > 0 and along[start - 1]:
             start -= 1
@@ -888,8 +890,7 @@ class Track:
         # The weave's swings are the runs the other way (a weave alternates; a same-sign run
         # before a weak frame may be this very turn), counted in full where they reach back
         # before the window (one cut off by the start of the history, twice what was seen).
-        other_way = (np.sign(omegas[:start]) == -math.copysign(1.0, omega)) & \
-            (np.abs(omegas[:start]) > sigmas[:start])
+        other_way = significant[:start] & (side[:start] < 0)
         return LeanTurn(omega, sigma, weave, len(before), swing,
                         _largest_swing(heading_change[:start], other_way, first))
 
