@@ -1,4 +1,5 @@
 """Path prediction, TTC, probability and warning hysteresis; the parameter file; the evaluation."""
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -358,6 +359,44 @@ def test_a_weaving_rider_is_not_a_turn(scenario, seed, filter_name):
     assert result.max_level <= LEVEL_CAUTION
 
 
+def _canonical_sequence(name: str, seed: int):
+    """A scene as `evaluate collision --synth 5 --seed SEED --scenario canonical` draws it (its
+    pixel noise included)."""
+    from cyclist_state_ros.data.collision_eval_data import synthetic_jobs
+    from cyclist_state_ros.data.synth.scenarios import SCENARIOS
+    plan = [f'{scenario}_{seed + i}' for scenario in SCENARIOS for i in range(5)]
+    jobs = synthetic_jobs(5, seed, 'canonical', 60, 10.0, 2048, 1024, 1.0, 0.3,
+                          np.random.default_rng(seed + 7919))
+    return jobs[plan.index(name)]()
+
+
+def test_a_lean_turn_is_not_slowed_by_the_speeds_noise():
+    """turn_across_134: as the rider leans into the turn, the filtered speed dips by 0.5 m/s
+    (pixel noise; without it there is no dip), which reads as 1.1-1.3 m/s^2 of braking at 3-5
+    stds of the speed line's scatter and holds the warning back to 1.4 s before contact. While
+    the lean shows a turn, that deceleration is not carried."""
+    from cyclist_state_ros.core.collision_metrics import run_sequence
+    seq = _canonical_sequence('turn_across_134', 130)
+    tracker_params, collision_params = load_predictor_params().with_filter('kalman')
+    assert collision_params.lean_turn_ignores_braking
+
+    def lead(params: CollisionParams) -> float:
+        (lead_s,) = run_sequence(seq, tracker_params, params).lead_times.values()
+        return lead_s
+    assert lead(collision_params) >= 1.5
+    assert lead(dataclasses.replace(collision_params, lean_turn_ignores_braking=False)) < 1.5
+
+
+def test_a_rider_braking_to_the_kerb_still_brakes_while_its_heading_settles():
+    """kerb_stop_134: the track's heading settles by 20 deg while the rider brakes, so the heading
+    slope shows a turn, but the lean does not: the braking is carried and no WARNING shows."""
+    from cyclist_state_ros.core.collision_metrics import run_sequence
+    seq = _canonical_sequence('kerb_stop_134', 130)
+    assert not seq.collides
+    tracker_params, collision_params = load_predictor_params().with_filter('kalman')
+    assert run_sequence(seq, tracker_params, collision_params).max_level <= LEVEL_CAUTION
+
+
 def test_a_heading_change_the_lean_does_not_show_is_not_carried():
     """A constant-velocity track: its heading slope alone would turn the paths, unless the lean,
     seen this frame, shows no such turn (a settling velocity, a weave's swing)."""
@@ -370,8 +409,8 @@ def test_a_heading_change_the_lean_does_not_show_is_not_carried():
     for k in range(8):
         track.heading_history.append((0.1 * k, 0.05 * k))  # 0.5 rad/s
     track.life.last_update_time = 0.7
-    w, sigma, replaces = observed_turn_rate(track, params)
-    assert w == pytest.approx(0.5) and not replaces
+    w, sigma, replaces, from_lean = observed_turn_rate(track, params)
+    assert w == pytest.approx(0.5) and not replaces and not from_lean
     for k in range(8):
         track.lean_history.append((0.1 * k, 0.0, 0.05))
     assert observed_turn_rate(track, params)[0] == 0.0
@@ -386,7 +425,7 @@ def test_a_turning_filters_own_turn_within_the_weave_is_dropped():
     """The particle filter's turn state follows a weaving rider's swings: a turn rate inside the
     weave, or beyond what the lean shows, is replaced by none; a turn the lean shows is kept."""
     from types import SimpleNamespace
-    from cyclist_state_ros.core.collision import observed_turn_rate
+    from cyclist_state_ros.core.collision import ObservedTurn, observed_turn_rate
     from cyclist_state_ros.core.tracking import LeanTurn
 
     def track(own: float, lean: LeanTurn):
@@ -395,12 +434,12 @@ def test_a_turning_filters_own_turn_within_the_weave_is_dropped():
                                lean_turn_rate=lambda *_: lean)
     params = CollisionParams()
     weaving = LeanTurn(omega=0.0, sigma=0.05, weave=0.2, weave_frames=15)  # gate 0.4 rad/s
-    assert observed_turn_rate(track(0.3, weaving), params) == (0.0, 0.0, True)
-    assert observed_turn_rate(track(0.6, weaving), params) == (0.0, 0.0, True)  # lean shows 0
+    assert observed_turn_rate(track(0.3, weaving), params) == ObservedTurn(replaces=True)
+    assert observed_turn_rate(track(0.6, weaving), params) == ObservedTurn(replaces=True)  # lean 0
     turning = LeanTurn(omega=0.3, sigma=0.2, weave=0.1, weave_frames=15)  # not clear alone
-    assert observed_turn_rate(track(0.6, turning), params) == (0.0, 0.0, False)
+    assert observed_turn_rate(track(0.6, turning), params) == ObservedTurn()
     young = LeanTurn(omega=0.0, sigma=0.05, weave=0.2, weave_frames=3)  # weave not yet seen
-    assert observed_turn_rate(track(0.3, young), params) == (0.0, 0.0, False)
+    assert observed_turn_rate(track(0.3, young), params) == ObservedTurn()
 
 
 def test_a_lean_turn_must_turn_the_heading_more_than_the_weaves_swings():
@@ -421,7 +460,7 @@ def test_a_lean_turn_must_turn_the_heading_more_than_the_weaves_swings():
     assert observed_turn_rate(track(swinging), params)[0] == 0.0
     turning = LeanTurn(omega=0.4, sigma=0.05, weave=0.12, weave_frames=12, swing=0.12,
                        weave_swing=0.10)
-    assert observed_turn_rate(track(turning), params) == (pytest.approx(0.4), 0.05, True)
+    assert observed_turn_rate(track(turning), params) == (pytest.approx(0.4), 0.05, True, True)
     # lean_swing_gate 0: the rate rules alone, as before the swing was measured.
     assert observed_turn_rate(track(swinging), CollisionParams(lean_swing_gate=0.0))[0] == \
         pytest.approx(0.4)

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 import math
+from typing import NamedTuple
 
 import numpy as np
 
@@ -70,6 +71,10 @@ class CollisionParams:
     # (0-10) times the largest of the runs the other way before it (a weave's swings alternate,
     # a turn's heading change grows).
     lean_swing_gate: float = 1.0
+    # While the lean shows a turn, an observed deceleration does not slow the mean path: the
+    # filtered speed's noise reads as braking now and then, and a rider stopping at the kerb
+    # rides straight (the hypotheses keep the acceleration's spread).
+    lean_turn_ignores_braking: bool = True
     seed: int = 0                     # random seed of the hypotheses
 
     def __post_init__(self) -> None:
@@ -162,9 +167,18 @@ class Prediction:
     path: np.ndarray
 
 
-def observed_turn_rate(track: Track, params: CollisionParams) -> tuple[float, float, bool]:
-    """The turn rate the paths carry beyond the filter's own (rad/s), its std, and whether it
-    replaces the filter's turn state.
+class ObservedTurn(NamedTuple):
+    """The turn rate the paths carry beyond the filter's own."""
+
+    omega: float = 0.0       # rad/s
+    sigma: float = 0.0       # its std, rad/s
+    replaces: bool = False   # it replaces the filter's own turn state
+    from_lean: bool = False  # the bicycle's lean shows it (a turn under way)
+
+
+def observed_turn_rate(track: Track, params: CollisionParams) -> ObservedTurn:
+    """The turn rate the paths carry beyond the filter's own (rad/s), its std, whether it
+    replaces the filter's turn state, and whether the lean called it.
 
     The lean's yaw rate (use_lean_turn_rate), where it stands out from the rider's weave (seen
     over at least lean_weave_frames) and its noise, for any filter; a constant-velocity filter
@@ -199,18 +213,18 @@ def observed_turn_rate(track: Track, params: CollisionParams) -> tuple[float, fl
     if (lean.weave_frames >= params.lean_weave_frames and clear(lean.omega, lean.sigma)
             and outswings):
         # The lean is the yaw rate now; the heading's slope lags a turn's start.
-        return clipped(lean.omega), lean.sigma, not cv
+        return ObservedTurn(clipped(lean.omega), lean.sigma, not cv, True)
     if cv and params.use_observed_turn_rate:
         w_mean, w_sigma = track.turn_rate(params.turn_window)
         if clear(w_mean, w_sigma) and not lean_shows_less(w_mean, w_sigma):
-            return clipped(w_mean), w_sigma, False
+            return ObservedTurn(clipped(w_mean), w_sigma)
     if not cv and lean.weave_frames >= params.lean_weave_frames:
         # A turning filter's own turn rate follows a weave's swings: within the weave, or more
         # than the lean shows, it is not a turn (the heading slope's rules above).
         w_own = float(track.filter.mean_motion().omega[0])
         if abs(w_own) < gate or lean_shows_less(w_own, 0.0):
-            return 0.0, 0.0, True
-    return 0.0, 0.0, False
+            return ObservedTurn(replaces=True)
+    return ObservedTurn()
 
 
 def assess(track: Track, ego: EgoVehicle, ego_speed: float, ego_yaw_rate: float,
@@ -227,14 +241,17 @@ def assess(track: Track, ego: EgoVehicle, ego_speed: float, ego_yaw_rate: float,
         a_mean = float(np.clip(a_mean, -params.max_observed_decel, params.max_observed_accel))
     else:
         a_mean, a_sigma = 0.0, 0.0
+    observed = observed_turn_rate(track, params)
+    if observed.from_lean and params.lean_turn_ignores_braking:
+        a_mean = max(a_mean, 0.0)
     n = params.n_samples
     # Hypotheses: the observed speed change plus an optional prior lean toward braking (road
     # users tend to yield) and a symmetric manoeuvre spread.
     accel = (a_mean + params.maneuver_accel_mean
              + rng.normal(0.0, math.hypot(params.maneuver_accel_sigma, a_sigma), n + 1))
     mean = track.filter.mean_motion()
-    w_mean, w_sigma, replaces = observed_turn_rate(track, params)
-    if replaces:
+    w_mean, w_sigma = observed.omega, observed.sigma
+    if observed.replaces:
         # The lean shows the yaw rate now, which a filter's own turn state only follows.
         mean.omega[:] = 0.0
         samples.omega[:] = 0.0
