@@ -101,7 +101,7 @@
       lean_weave_frames: 5           # of those, at least this many before a lean turn is called (<= lean_weave_window) [3, 30]
       lean_weave_gate: 2.0           # an observed turn rate must exceed this many times the weave [0, 10]
       lean_swing_gate: 1.0           # a lean turn's heading change must exceed this many times the weave's largest swing [0, 10]
-      lean_turn_ignores_braking: true  # while the lean shows a turn, an observed deceleration does not slow the mean path
+      lean_turn_checks_unbraked: true  # while the lean shows a turn, the paths are also predicted without an observed deceleration and the more alarming prediction kept
       seed: 0                        # random seed of the motion hypotheses [0, 2.14748e+09]
     ego:
       length: 4.7                    # ego vehicle length (m) [1, 20]

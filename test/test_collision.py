@@ -10,7 +10,7 @@ import pytest
 from collision_sim import crossing_clear, crossing_collision
 from cyclist_state_ros.core.collision import (CollisionParams, CollisionPredictor,
                                               WarningHysteresis, ego_poses, first_inside,
-                                              predict_paths)
+                                              predict_paths, raw_level)
 from cyclist_state_ros.core.ego import EgoVehicle
 from cyclist_state_ros.core.predictor_params import (DEFAULT_PARAM_FILE, PARAMETERS,
                                                      load_predictor_params)
@@ -65,6 +65,21 @@ def test_each_level_counts_its_own_run_of_frames():
     flicker = [(0.3, 2.8), (0.8, 2.4), (0.3, 2.8), (0.3, 2.8)]  # raw C, W, C, C
     assert max(h.update('a', 0.1 * k, p, ttc) for k, (p, ttc) in enumerate(flicker)) == \
         LEVEL_CAUTION
+
+
+def test_a_level_holds_while_an_alternative_prediction_supports_it():
+    """A lean turn's braked and unbraked predictions both judge the level: a CRITICAL stays
+    while either supports it (here the kept one only supports WARNING, the other CRITICAL)."""
+    params = CollisionParams(raise_frames=1, hold_s=0.5)
+    kept, other = (0.9, 2.0), (0.6, 1.4)  # raw WARNING both; relaxed WARNING and CRITICAL
+
+    def levels(alternatives):
+        h = WarningHysteresis(params)
+        out = [h.update('c', 0.0, 0.9, 1.0)]
+        out += [h.update('c', 0.1 * k, *kept, alternatives=alternatives) for k in range(1, 12)]
+        return out
+    assert levels(())[0] == LEVEL_CRITICAL and levels(())[-1] == LEVEL_WARNING
+    assert levels((other,)) == [LEVEL_CRITICAL] * 12
 
 
 def test_single_frame_spike_never_shows():
@@ -362,34 +377,83 @@ def test_a_weaving_rider_is_not_a_turn(scenario, seed, filter_name):
 def _canonical_sequence(name: str, seed: int):
     """A scene as `evaluate collision --synth 5 --seed SEED --scenario canonical` draws it (its
     pixel noise included)."""
-    from cyclist_state_ros.data.collision_eval_data import synthetic_jobs
-    from cyclist_state_ros.data.synth.scenarios import SCENARIOS
-    plan = [f'{scenario}_{seed + i}' for scenario in SCENARIOS for i in range(5)]
-    jobs = synthetic_jobs(5, seed, 'canonical', 60, 10.0, 2048, 1024, 1.0, 0.3,
-                          np.random.default_rng(seed + 7919))
-    return jobs[plan.index(name)]()
+    from cyclist_state_ros.data.collision_eval_data import noise_rng, synthetic_jobs
+    jobs = synthetic_jobs(5, seed, 'canonical', 60, 10.0, 2048, 1024, 1.0, 0.3, noise_rng(seed))
+    return {job.name: job for job in jobs}[name]()
 
 
-def test_a_lean_turn_is_not_slowed_by_the_speeds_noise():
+def test_a_lean_turn_is_also_predicted_unbraked_and_the_more_alarming_kept(monkeypatch):
+    """While the lean calls a turn, an observed deceleration may be the filtered speed's noise:
+    the paths are also predicted without it and the more alarming prediction is kept. A rider
+    turning across is warned of as if unbraked; one ahead in the car's lane who brakes hard in
+    the turn is still warned of as braking."""
+    from types import SimpleNamespace
+    from cyclist_state_ros.core import collision
+
+    def track(x: float, y: float, heading: float, speed: float, accel: float):
+        def samples(n, rng):
+            return MotionSamples(np.array([x, y]) + rng.normal(0.0, 0.1, (n, 2)),
+                                 heading + rng.normal(0.0, 0.02, n), rng.normal(speed, 0.2, n),
+                                 np.zeros(n))
+        mean = MotionSamples(np.array([[x, y]]), np.array([heading]), np.array([speed]),
+                             np.zeros(1))
+        return SimpleNamespace(filter=SimpleNamespace(samples=samples, mean_motion=lambda: mean),
+                               acceleration=lambda window: (accel, 0.1))
+
+    def assess(rider, **overrides):
+        return collision.assess(rider, EgoVehicle(), 9.0, 0.0,
+                                dataclasses.replace(CollisionParams(), **overrides),
+                                np.random.default_rng(0))
+
+    lean_turn = collision.ObservedTurn(0.35, 0.05, replaces=False, from_lean=True)
+    monkeypatch.setattr(collision, 'observed_turn_rate', lambda track, params: lean_turn)
+    for rider, alarming in [(track(25.0, 3.0, math.pi, 3.0, -1.2), 'unbraked'),
+                            (track(12.0, 0.0, 0.0, 5.0, -3.0), 'braked')]:
+        braked = assess(rider, lean_turn_checks_unbraked=False)
+        x, y = rider.filter.mean_motion().xy[0]
+        unbraked = assess(track(x, y, float(rider.filter.mean_motion().heading[0]),
+                                float(rider.filter.mean_motion().speed[0]), 0.0))
+        kept = assess(rider)
+        expected = unbraked if alarming == 'unbraked' else braked
+        assert (kept.probability, kept.time_to_collision) == (expected.probability,
+                                                             expected.time_to_collision)
+        np.testing.assert_array_equal(kept.path, expected.path)
+        assert raw_level(kept.probability, kept.time_to_collision,
+                         CollisionParams()) >= LEVEL_WARNING
+        other = braked if alarming == 'unbraked' else unbraked
+        assert raw_level(other.probability, other.time_to_collision,
+                         CollisionParams()) < LEVEL_WARNING
+        assert kept.alternatives == ((other.probability, other.time_to_collision),)
+    # A turn the lean did not call (the heading slope's) keeps the braked prediction alone.
+    monkeypatch.setattr(collision, 'observed_turn_rate',
+                        lambda track, params: lean_turn._replace(from_lean=False))
+    rider = track(25.0, 3.0, math.pi, 3.0, -1.2)
+    braked = assess(rider, lean_turn_checks_unbraked=False)
+    kept = assess(rider)
+    assert (kept.probability, kept.alternatives) == (braked.probability, ())
+
+
+def test_a_lean_turn_is_not_held_back_by_the_speeds_noise():
     """turn_across_134: as the rider leans into the turn, the filtered speed dips by 0.5 m/s
     (pixel noise; without it there is no dip), which reads as 1.1-1.3 m/s^2 of braking at 3-5
-    stds of the speed line's scatter and holds the warning back to 1.4 s before contact. While
-    the lean shows a turn, that deceleration is not carried."""
+    stds of the speed line's scatter and, carried alone, holds the warning back to 1.4 s before
+    contact. (One noise draw: a tracker change may move these numbers for other reasons.)"""
     from cyclist_state_ros.core.collision_metrics import run_sequence
     seq = _canonical_sequence('turn_across_134', 130)
     tracker_params, collision_params = load_predictor_params().with_filter('kalman')
-    assert collision_params.lean_turn_ignores_braking
+    assert collision_params.lean_turn_checks_unbraked
 
     def lead(params: CollisionParams) -> float:
         (lead_s,) = run_sequence(seq, tracker_params, params).lead_times.values()
         return lead_s
     assert lead(collision_params) >= 1.5
-    assert lead(dataclasses.replace(collision_params, lean_turn_ignores_braking=False)) < 1.5
+    assert lead(dataclasses.replace(collision_params, lean_turn_checks_unbraked=False)) < 1.5
 
 
 def test_a_rider_braking_to_the_kerb_still_brakes_while_its_heading_settles():
     """kerb_stop_134: the track's heading settles by 20 deg while the rider brakes, so the heading
-    slope shows a turn, but the lean does not: the braking is carried and no WARNING shows."""
+    slope shows a turn, but the lean does not: only a lean turn is also predicted unbraked (with
+    the braking ignored for any observed turn this scene reached WARNING when measured)."""
     from cyclist_state_ros.core.collision_metrics import run_sequence
     seq = _canonical_sequence('kerb_stop_134', 130)
     assert not seq.collides
@@ -447,7 +511,7 @@ def test_a_lean_turn_must_turn_the_heading_more_than_the_weaves_swings():
     of its run (swing) is not more than lean_swing_gate x the weave's largest swing; once its
     heading has turned more, it is a turn (a weave's swings alternate, a turn's keeps growing)."""
     from types import SimpleNamespace
-    from cyclist_state_ros.core.collision import observed_turn_rate
+    from cyclist_state_ros.core.collision import ObservedTurn, observed_turn_rate
     from cyclist_state_ros.core.tracking import LeanTurn
 
     def track(lean: LeanTurn):  # a turning filter (not constant velocity) turning at 0
@@ -460,7 +524,8 @@ def test_a_lean_turn_must_turn_the_heading_more_than_the_weaves_swings():
     assert observed_turn_rate(track(swinging), params)[0] == 0.0
     turning = LeanTurn(omega=0.4, sigma=0.05, weave=0.12, weave_frames=12, swing=0.12,
                        weave_swing=0.10)
-    assert observed_turn_rate(track(turning), params) == (pytest.approx(0.4), 0.05, True, True)
+    assert observed_turn_rate(track(turning), params) == ObservedTurn(
+        pytest.approx(0.4), 0.05, replaces=True, from_lean=True)
     # lean_swing_gate 0: the rate rules alone, as before the swing was measured.
     assert observed_turn_rate(track(swinging), CollisionParams(lean_swing_gate=0.0))[0] == \
         pytest.approx(0.4)

@@ -170,7 +170,9 @@ def test_debug_overlay_is_published_recorded_and_written_as_video(tmp_path):
     import numpy as np
     bag = ROOT / 'bags' / 'crossing_collision'
     recording, video = tmp_path / 'recording', tmp_path / 'overlay.mp4'
-    res = subprocess.run(CLI + ['run', '--bag', str(bag), '--rate', '0.5', '--record',
+    # A fifth of real time: on a slow day this 2-core machine runs the graph and the overlay at
+    # ~3 frames/s, and frames it cannot keep up with are dropped (a count, not a benchmark).
+    res = subprocess.run(CLI + ['run', '--bag', str(bag), '--rate', '0.2', '--record',
                                 str(recording), '--video', str(video), '--log-dir',
                                 str(tmp_path / 'logs')],
                          capture_output=True, text=True, timeout=600)

@@ -53,10 +53,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _build_sequences(args: argparse.Namespace):
-    import numpy as np
-
     from cyclist_state_ros.data import collision_eval_data as data
-    rng = np.random.default_rng(args.seed + 7919)
+    rng = data.noise_rng(args.seed)
     if args.synth is not None:
         if args.synth < 1:
             raise ValueError(f'--synth must be >= 1, got {args.synth}')

@@ -71,10 +71,10 @@ class CollisionParams:
     # (0-10) times the largest of the runs the other way before it (a weave's swings alternate,
     # a turn's heading change grows).
     lean_swing_gate: float = 1.0
-    # While the lean shows a turn, an observed deceleration does not slow the mean path: the
-    # filtered speed's noise reads as braking now and then, and a rider stopping at the kerb
-    # rides straight (the hypotheses keep the acceleration's spread).
-    lean_turn_ignores_braking: bool = True
+    # While the lean shows a turn, the paths are also predicted without an observed deceleration
+    # and the more alarming prediction kept: the filtered speed's noise reads as braking now
+    # and then (the hypotheses keep the acceleration's spread).
+    lean_turn_checks_unbraked: bool = True
     seed: int = 0                     # random seed of the hypotheses
 
     def __post_init__(self) -> None:
@@ -165,6 +165,9 @@ class Prediction:
     time_to_collision: float
     distance: float
     path: np.ndarray
+    # (probability, TTC) of the other predictions the level is also judged by (a lean turn's
+    # unbraked or braked one): the shown level holds while any of them supports it.
+    alternatives: tuple[tuple[float, float], ...] = ()
 
 
 class ObservedTurn(NamedTuple):
@@ -213,7 +216,7 @@ def observed_turn_rate(track: Track, params: CollisionParams) -> ObservedTurn:
     if (lean.weave_frames >= params.lean_weave_frames and clear(lean.omega, lean.sigma)
             and outswings):
         # The lean is the yaw rate now; the heading's slope lags a turn's start.
-        return ObservedTurn(clipped(lean.omega), lean.sigma, not cv, True)
+        return ObservedTurn(clipped(lean.omega), lean.sigma, replaces=not cv, from_lean=True)
     if cv and params.use_observed_turn_rate:
         w_mean, w_sigma = track.turn_rate(params.turn_window)
         if clear(w_mean, w_sigma) and not lean_shows_less(w_mean, w_sigma):
@@ -242,13 +245,10 @@ def assess(track: Track, ego: EgoVehicle, ego_speed: float, ego_yaw_rate: float,
     else:
         a_mean, a_sigma = 0.0, 0.0
     observed = observed_turn_rate(track, params)
-    if observed.from_lean and params.lean_turn_ignores_braking:
-        a_mean = max(a_mean, 0.0)
     n = params.n_samples
     # Hypotheses: the observed speed change plus an optional prior lean toward braking (road
     # users tend to yield) and a symmetric manoeuvre spread.
-    accel = (a_mean + params.maneuver_accel_mean
-             + rng.normal(0.0, math.hypot(params.maneuver_accel_sigma, a_sigma), n + 1))
+    accel_noise = rng.normal(0.0, math.hypot(params.maneuver_accel_sigma, a_sigma), n + 1)
     mean = track.filter.mean_motion()
     w_mean, w_sigma = observed.omega, observed.sigma
     if observed.replaces:
@@ -256,12 +256,30 @@ def assess(track: Track, ego: EgoVehicle, ego_speed: float, ego_yaw_rate: float,
         mean.omega[:] = 0.0
         samples.omega[:] = 0.0
     turn = w_mean + rng.normal(0.0, math.hypot(params.maneuver_turn_sigma, w_sigma), n + 1)
-    accel[0], turn[0] = a_mean, w_mean
+    turn[0] = w_mean
     # Row 0: the mean motion (the reported path); rows 1..n: the hypotheses.
     motion = MotionSamples(*(np.concatenate([getattr(mean, k), getattr(samples, k)])
                              for k in ('xy', 'heading', 'speed', 'omega')))
-    paths = predict_paths(motion, times, accel, turn, turn_decay_s=params.turn_decay_s)
-    ttc_all = first_inside(paths, poses, times, ego, params.margin_m)
+
+    def predict(a: float) -> Prediction:
+        accel = a + params.maneuver_accel_mean + accel_noise
+        accel[0] = a
+        paths = predict_paths(motion, times, accel, turn, turn_decay_s=params.turn_decay_s)
+        return _prediction(paths, first_inside(paths, poses, times, ego, params.margin_m), ego)
+    prediction = predict(a_mean)
+    if observed.from_lean and a_mean < 0.0 and params.lean_turn_checks_unbraked:
+        # Noise in the filtered speed reads as braking now and then, and a turn's start is
+        # where that costs a warning: the turn is also predicted unbraked and the more alarming
+        # of the two kept (a rider who does brake in the turn is still warned of).
+        unbraked = predict(0.0)
+        if _alarm(unbraked, params) > _alarm(prediction, params):
+            prediction, unbraked = unbraked, prediction
+        prediction.alternatives = ((unbraked.probability, unbraked.time_to_collision),)
+    return prediction
+
+
+def _prediction(paths: np.ndarray, ttc_all: np.ndarray, ego: EgoVehicle) -> Prediction:
+    """Probability and TTC from the paths' collision times (row 0: the mean path)."""
     mean_path, ttc_samples, ttc_mean = paths[:1], ttc_all[1:], float(ttc_all[0])
     colliding = np.isfinite(ttc_samples)
     probability = float(colliding.mean())
@@ -274,6 +292,12 @@ def assess(track: Track, ego: EgoVehicle, ego_speed: float, ego_yaw_rate: float,
     distance = float(ego.distance(mean_path[0, 0]))
     return Prediction(probability=probability, time_to_collision=ttc, distance=distance,
                       path=mean_path[0])
+
+
+def _alarm(prediction: Prediction, params: CollisionParams) -> tuple[int, float, float]:
+    """Orders predictions by how alarming they are: level, then probability, then -TTC."""
+    return (raw_level(prediction.probability, prediction.time_to_collision, params),
+            prediction.probability, -prediction.time_to_collision)
 
 
 def raw_level(probability: float, ttc: float, params: CollisionParams, p_slack: float = 0.0,
@@ -311,11 +335,14 @@ class WarningHysteresis:
         self.states: dict[str, _LevelState] = {}
 
     def update(self, cyclist_id: str, time: float, probability: float, ttc: float,
-               max_level: int = LEVEL_CRITICAL) -> int:
-        """The level to show; max_level caps the raw level (a track too young to warn)."""
+               max_level: int = LEVEL_CRITICAL,
+               alternatives: tuple[tuple[float, float], ...] = ()) -> int:
+        """The level to show; max_level caps the raw level (a track too young to warn). Each
+        level is judged by the most alarming of (probability, ttc) and the alternatives."""
         p = self.params
         st = self.states.setdefault(cyclist_id, _LevelState())
-        raw = min(raw_level(probability, ttc, p), max_level)
+        judged = ((probability, ttc), *alternatives)
+        raw = min(max(raw_level(q, t, p) for q, t in judged), max_level)
         for level in range(LEVEL_CAUTION, LEVEL_CRITICAL + 1):
             st.runs[level] = st.runs[level] + 1 if raw >= level else 0
         if raw > st.shown:
@@ -323,7 +350,7 @@ class WarningHysteresis:
                     if st.runs[level] >= p.raise_frames]
             if held:
                 st.shown, st.shown_since, st.support_time = max(held), time, time
-        relaxed = raw_level(probability, ttc, p, p.p_hysteresis, p.ttc_hysteresis_s)
+        relaxed = max(raw_level(q, t, p, p.p_hysteresis, p.ttc_hysteresis_s) for q, t in judged)
         if relaxed >= st.shown:
             st.support_time = time
         elif time - max(st.support_time, st.shown_since) >= p.hold_s:
@@ -363,7 +390,7 @@ class CollisionPredictor:
                       or velocity_sigma > self.params.max_velocity_sigma_for_warning)
             cap = LEVEL_CAUTION if unsure else LEVEL_CRITICAL
             level = self.hysteresis.update(track.id, time, pred.probability,
-                                           pred.time_to_collision, cap)
+                                           pred.time_to_collision, cap, pred.alternatives)
             out.append(CollisionWarning(cyclist_id=track.id, level=level,
                                         probability=pred.probability,
                                         time_to_collision=pred.time_to_collision,

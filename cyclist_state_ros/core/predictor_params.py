@@ -151,8 +151,9 @@ PARAMETERS: list[ParamSpec] = [
        'an observed turn rate must exceed this many times the weave'),
     _p('collision', 'lean_swing_gate', 0.0, 10.0,
        "a lean turn's heading change must exceed this many times the weave's largest swing"),
-    _p('collision', 'lean_turn_ignores_braking', None, None,
-       'while the lean shows a turn, an observed deceleration does not slow the mean path'),
+    _p('collision', 'lean_turn_checks_unbraked', None, None,
+       'while the lean shows a turn, the paths are also predicted without an observed '
+       'deceleration and the more alarming prediction kept'),
     _p('collision', 'seed', 0, 2 ** 31 - 1, 'random seed of the motion hypotheses'),
     _p('ego', 'length', 1.0, 20.0, 'ego vehicle length (m)'),
     _p('ego', 'width', 0.5, 4.0, 'ego vehicle width (m)'),

@@ -17,6 +17,7 @@ semi-major axis) so the evaluation is not of a noiseless oracle.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
@@ -140,10 +141,26 @@ def truth_to_sequence(truth: SequenceTruth, camera: CameraModel, noise_px: float
                                          for c in truth.collisions})
 
 
+def noise_rng(seed: int) -> np.random.Generator:
+    """The noise stream `evaluate collision --seed SEED` hands synthetic_jobs (each scene draws
+    its own noise seed from it, in plan order) or bag_jobs."""
+    return np.random.default_rng(seed + 7919)
+
+
+@dataclass(frozen=True)
+class SequenceJob:
+    """A named sequence, built when called."""
+
+    name: str  # the plan entry: scenario asked for and seed, e.g. turn_across_134
+    build: Callable[[], EvalSequence]
+
+    def __call__(self) -> EvalSequence:
+        return self.build()
+
+
 def synthetic_jobs(n: int, seed: int, scenario: str, frames: int, fps: float, width: int,
                    height: int, noise_px: float, min_visible: float,
-                   rng: np.random.Generator, render_truth: bool = False
-                   ) -> list[Callable[[], EvalSequence]]:
+                   rng: np.random.Generator, render_truth: bool = False) -> list[SequenceJob]:
     """Lazy sequence builders (so the progress bar moves with the work). render_truth: take the
     ground truth from the renderer (occlusion by riders and other cyclists counted)."""
     from cyclist_state_ros.data.synth.scenarios import SCENARIOS, ScenarioError, sample_scene
@@ -159,7 +176,7 @@ def synthetic_jobs(n: int, seed: int, scenario: str, frames: int, fps: float, wi
     # One noise stream per sequence, so a sequence's input does not depend on the others.
     seeds = rng.integers(0, 2 ** 31, size=len(plan))
 
-    def job(name: str, s: int, noise_seed: int) -> Callable[[], EvalSequence]:
+    def job(name: str, s: int, noise_seed: int) -> SequenceJob:
         def build() -> EvalSequence:
             try:
                 scene = sample_scene(name, s, frames, fps, camera)
@@ -171,7 +188,7 @@ def synthetic_jobs(n: int, seed: int, scenario: str, frames: int, fps: float, wi
                                     np.random.default_rng(noise_seed))
             seq.roles = {c.trackid: c.role for c in scene.cyclists}
             return seq
-        return build
+        return SequenceJob(f'{name}_{s}', build)
 
     return [job(name, s, int(ns)) for (name, s), ns in zip(plan, seeds)]
 
