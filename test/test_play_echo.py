@@ -82,8 +82,11 @@ def test_play_keeps_original_timing_scaled_by_rate(tmp_path):
     from sensor_msgs.msg import Image
     arrivals = []
     with RosProbe('timing_probe') as probe:
-        probe.node.create_subscription(Image, '/camera/image_raw',
-                                       lambda m: arrivals.append((time.monotonic(), m.data[0])), 10)
+        # Send times (the publisher's source timestamps): the probe's own spin delays on a busy
+        # machine would blur a span of receive times.
+        probe.node.create_subscription(
+            Image, '/camera/image_raw',
+            lambda m, info: arrivals.append((info['source_timestamp'] * 1e-9, m.data[0])), 10)
         play = subprocess.Popen(CLI + ['play', str(bag), '--rate', '0.5', '--start', '0.2',
                                        '--wait-for', '/camera/image_raw'],
                                 stdout=subprocess.PIPE, text=True, env=os.environ.copy())

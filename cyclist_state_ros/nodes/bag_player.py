@@ -80,7 +80,7 @@ class BagPlayer(Node):
 
     def _play_once(self, should_stop, on_progress) -> None:
         first_ns = None
-        wall_start = time.monotonic()
+        wall_start = None
         start_ns = int(self.options.start_s * 1e9)
         for msg in self.bag.messages(list(self.publishers_by_topic)):
             if first_ns is None:
@@ -88,6 +88,10 @@ class BagPlayer(Node):
             offset_ns = msg.log_time_ns - first_ns - start_ns
             if offset_ns < 0:
                 continue
+            if wall_start is None:
+                # The clock starts at the first message played: reading up to it (the skipped
+                # ones, the first chunk) must not be taken out of the intervals after it.
+                wall_start = time.monotonic() - offset_ns / 1e9 / self.options.rate
             due = wall_start + offset_ns / 1e9 / self.options.rate
             while (delay := due - time.monotonic()) > 0:
                 if should_stop():
