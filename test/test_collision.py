@@ -407,13 +407,11 @@ def test_a_lean_turn_is_also_predicted_unbraked_and_the_more_alarming_kept(monke
 
     lean_turn = collision.ObservedTurn(0.35, 0.05, replaces=False, from_lean=True)
     monkeypatch.setattr(collision, 'observed_turn_rate', lambda track, params: lean_turn)
-    for rider, alarming in [(track(25.0, 3.0, math.pi, 3.0, -1.2), 'unbraked'),
-                            (track(12.0, 0.0, 0.0, 5.0, -3.0), 'braked')]:
-        braked = assess(rider, lean_turn_checks_unbraked=False)
-        x, y = rider.filter.mean_motion().xy[0]
-        unbraked = assess(track(x, y, float(rider.filter.mean_motion().heading[0]),
-                                float(rider.filter.mean_motion().speed[0]), 0.0))
-        kept = assess(rider)
+    across, ahead = (25.0, 3.0, math.pi, 3.0), (12.0, 0.0, 0.0, 5.0)  # x, y, heading, speed
+    for motion, decel, alarming in [(across, -1.2, 'unbraked'), (ahead, -3.0, 'braked')]:
+        braked = assess(track(*motion, decel), lean_turn_checks_unbraked=False)
+        unbraked = assess(track(*motion, 0.0))
+        kept = assess(track(*motion, decel))
         expected = unbraked if alarming == 'unbraked' else braked
         assert (kept.probability, kept.time_to_collision) == (expected.probability,
                                                              expected.time_to_collision)
@@ -427,9 +425,8 @@ def test_a_lean_turn_is_also_predicted_unbraked_and_the_more_alarming_kept(monke
     # A turn the lean did not call (the heading slope's) keeps the braked prediction alone.
     monkeypatch.setattr(collision, 'observed_turn_rate',
                         lambda track, params: lean_turn._replace(from_lean=False))
-    rider = track(25.0, 3.0, math.pi, 3.0, -1.2)
-    braked = assess(rider, lean_turn_checks_unbraked=False)
-    kept = assess(rider)
+    braked = assess(track(*across, -1.2), lean_turn_checks_unbraked=False)
+    kept = assess(track(*across, -1.2))
     assert (kept.probability, kept.alternatives) == (braked.probability, ())
 
 

@@ -88,11 +88,12 @@ class BagPlayer(Node):
             offset_ns = msg.log_time_ns - first_ns - start_ns
             if offset_ns < 0:
                 continue
+            after_s = offset_ns / 1e9 / self.options.rate
             if wall_start is None:
                 # The clock starts at the first message played: reading up to it (the skipped
                 # ones, the first chunk) must not be taken out of the intervals after it.
-                wall_start = time.monotonic() - offset_ns / 1e9 / self.options.rate
-            due = wall_start + offset_ns / 1e9 / self.options.rate
+                wall_start = time.monotonic() - after_s
+            due = wall_start + after_s
             while (delay := due - time.monotonic()) > 0:
                 if should_stop():
                     return
