@@ -42,10 +42,10 @@
       max_coast_s: 1.0               # longest time without an update before deletion (s) [0.1, 10]
     filter:
       filter: kalman                 # tracking filter: one of kalman, kalman_ct, particle
-      accel_sigma: 0.5               # white acceleration noise of the UKF, the particle filter and a one-model Kalman (m/s^2/sqrt(s)) [0.01, 10]
-      steady_accel_sigma: 0.1        # Kalman IMM: the steady rider model's white acceleration noise (m/s^2/sqrt(s)) [0.01, 10]
-      manoeuvre_accel_sigma: 0.8     # Kalman IMM: the manoeuvring (turning, braking) model's, 0 = one model with accel_sigma (m/s^2/sqrt(s)) [0, 10]
-      manoeuvre_switch_prob: 0.02    # Kalman IMM: model switch probability per frame [0.001, 0.5]
+      accel_sigma: 0.5               # white acceleration noise of the UKF, and of a one-model Kalman or particle filter (m/s^2/sqrt(s)) [0.01, 10]
+      steady_accel_sigma: 0.1        # Kalman IMM and particle modes: the steady rider's white acceleration noise (m/s^2/sqrt(s)) [0.01, 10]
+      manoeuvre_accel_sigma: 0.8     # Kalman IMM and particle modes: the manoeuvring (turning, braking) rider's, 0 = one model with accel_sigma (m/s^2/sqrt(s)) [0, 10]
+      manoeuvre_switch_prob: 0.02    # Kalman IMM and particle modes: model switch probability per frame [0.001, 0.5]
       turn_accel_sigma: 0.05         # white turn-rate noise (rad/s^2/sqrt(s)) [0.001, 5]
       particle_turn_accel_sigma: 0.1   # particle filter white turn-rate noise (rad/s^2/sqrt(s)) [0.001, 5]
       init_speed_sigma: 3.0          # prior std of a new track's speed (m/s) [0.1, 20]
@@ -53,7 +53,7 @@
       max_heading_sigma_for_prior: 0.5  # a noisier measured heading does not shape a new track's velocity prior (rad) [0, 3.2]
       heading_weave_sigma: 0.2       # std of the frame heading about the mean motion (a rider's weave), added to the heading measurement's (rad) [0, 0.5]
       max_speed: 12.0                # largest cyclist speed the particles allow (m/s) [1, 40]
-      n_particles: 1000              # particle filter size [50, 20000]
+      n_particles: 2000              # particle filter size [50, 20000]
       ct_switch_updates: 4           # CV updates before the coordinated-turn UKF starts [2, 50]
       heading_update: true           # use the geometric heading as a measurement
       axis_ratio_heading_update: true  # Kalman: the axis-ratio heading, resolved by motion, is the heading measurement when sharper than the rear->front one; particles: a pair's vector and axis ratios weigh separately

@@ -206,6 +206,47 @@ def test_imm_weights_the_steady_model_for_a_steady_rider_and_the_manoeuvring_one
     assert np.median([e for e, _ in turning[10:]]) < 0.5 * np.median([e for e, _ in alone[10:]])
 
 
+def _brake_ride(params, decel, seconds=4.0, brake_at=2.0, speed=4.0, sigma=0.05, seed=0):
+    """A CoordinatedTurnParticle fed positions of a rider along +x who brakes at decel (m/s^2)
+    from brake_at on; returns (time, speed error, weighted manoeuvring share) per step."""
+    from cyclist_state_ros.core.tracking import CoordinatedTurnParticle
+    rng = np.random.default_rng(seed)
+    filt = CoordinatedTurnParticle(_position_measurement((10.0, 0.0), sigma), params,
+                                   np.random.default_rng(seed + 1))
+    x, v, dt, out = 10.0, speed, 0.1, []
+    for k in range(int(round(seconds / dt))):
+        t = (k + 1) * dt
+        a = -decel if t > brake_at else 0.0
+        x += v * dt + 0.5 * a * dt * dt
+        v = max(v + a * dt, 0.0)
+        filt.predict(dt)
+        filt.update(_position_measurement((x + rng.normal(0, sigma), rng.normal(0, sigma)),
+                                          sigma))
+        mean, _ = filt.mean_cov()
+        out.append((t, abs(math.hypot(*mean[2:]) - v), float(filt.w @ filt.manoeuvring)))
+    return out
+
+
+def test_particle_modes_follow_a_steady_rider_smoothly_and_a_braking_one_quickly():
+    """The particles' jump-Markov modes: the steady mode's particles win while the rider
+    rides on, the manoeuvring ones when it brakes; each beats one speed noise for both."""
+    def late(rows):  # 0.5-1.5 s after braking began
+        rows = [r for r in rows if 2.5 < r[0] <= 3.5]
+        return float(np.median([r[1] for r in rows])), float(np.mean([r[2] for r in rows]))
+
+    modes = FilterParams(filter='particle', heading_update=False)
+    steady_err, steady_share = late(_brake_ride(modes, 0.0))
+    brake_err, brake_share = late(_brake_ride(modes, 2.0))
+    assert steady_share < 0.4 < 0.6 < brake_share
+    one_quick = FilterParams(filter='particle', heading_update=False, manoeuvre_accel_sigma=0.0,
+                             accel_sigma=0.5)
+    one_steady = FilterParams(filter='particle', heading_update=False,
+                              manoeuvre_accel_sigma=0.0, accel_sigma=modes.steady_accel_sigma)
+    assert late(_brake_ride(one_quick, 2.0))[1] == 0.0  # one model: no mode flips
+    assert steady_err < late(_brake_ride(one_quick, 0.0))[0]
+    assert brake_err < 0.6 * late(_brake_ride(one_steady, 2.0))[0]
+
+
 def test_imm_mixture_covariance_holds_the_spread_between_the_models():
     filt, _ = _ride(FilterParams(heading_update=False), omega=0.8, seconds=1.0)
     x, p = filt.mean_cov()

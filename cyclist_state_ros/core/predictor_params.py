@@ -67,18 +67,19 @@ PARAMETERS: list[ParamSpec] = [
     _p('life', 'max_coast_s', 0.1, 10.0, 'longest time without an update before deletion (s)'),
     _p('filter', 'filter', None, None, f'tracking filter: one of {", ".join(FILTERS)}'),
     _p('filter', 'accel_sigma', 0.01, 10.0,
-       'white acceleration noise of the UKF, the particle filter and a one-model Kalman '
+       'white acceleration noise of the UKF, and of a one-model Kalman or particle filter '
        '(m/s^2/sqrt(s))'),
     _p('filter', 'turn_accel_sigma', 0.001, 5.0, 'white turn-rate noise (rad/s^2/sqrt(s))'),
     _p('filter', 'particle_turn_accel_sigma', 0.001, 5.0,
        'particle filter white turn-rate noise (rad/s^2/sqrt(s))'),
     _p('filter', 'steady_accel_sigma', 0.01, 10.0,
-       "Kalman IMM: the steady rider model's white acceleration noise (m/s^2/sqrt(s))"),
+       "Kalman IMM and particle modes: the steady rider's white acceleration noise "
+       "(m/s^2/sqrt(s))"),
     _p('filter', 'manoeuvre_accel_sigma', 0.0, 10.0,
-       "Kalman IMM: the manoeuvring model's white acceleration noise, 0 = one model with "
-       "accel_sigma (m/s^2/sqrt(s))"),
+       "Kalman IMM and particle modes: the manoeuvring rider's white acceleration noise, "
+       "0 = one model with accel_sigma (m/s^2/sqrt(s))"),
     _p('filter', 'manoeuvre_switch_prob', 0.001, 0.5,
-       'Kalman IMM: model switch probability per frame'),
+       'Kalman IMM and particle modes: model switch probability per frame'),
     _p('filter', 'init_speed_sigma', 0.1, 20.0, "prior std of a new track's speed (m/s)"),
     _p('filter', 'init_across_speed_sigma', 0.01, 20.0,
        "least prior speed std across a new track's measured heading (m/s)"),

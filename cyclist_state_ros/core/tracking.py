@@ -39,18 +39,19 @@ class FilterParams:
     """Motion models and filter settings (ranges are what the node accepts)."""
 
     filter: str = 'kalman'            # one of FILTERS
-    # White acceleration noise of the UKF, the particle filter and a one-model Kalman,
-    # m/s^2 / sqrt(s). 0.01-10.
+    # White acceleration noise of the UKF, and of a one-model Kalman or particle filter
+    # (manoeuvre_accel_sigma 0), m/s^2 / sqrt(s). 0.01-10.
     accel_sigma: float = 0.5
     turn_accel_sigma: float = 0.05    # CT: white turn-rate noise, rad/s^2 / sqrt(s). 0.001-5.
     # The particle filter's own turn-rate noise: its particles pick up a turn sooner with more
     # (the UKF's CT model, with a Gaussian omega, turns riders beside the car into it instead).
     particle_turn_accel_sigma: float = 0.1   # rad/s^2 / sqrt(s). 0.001-5.
-    # Kalman as an IMM pair: a steady rider's and a manoeuvring rider's white acceleration
-    # noise, m/s^2 / sqrt(s) (0.01-10, 0-10); manoeuvre_accel_sigma 0 = one model (accel_sigma).
+    # Kalman as an IMM pair, particles as jump-Markov modes: a steady rider's and a
+    # manoeuvring rider's white acceleration noise, m/s^2 / sqrt(s) (0.01-10, 0-10);
+    # manoeuvre_accel_sigma 0 = one model (accel_sigma).
     steady_accel_sigma: float = 0.1
     manoeuvre_accel_sigma: float = 0.8
-    manoeuvre_switch_prob: float = 0.02   # IMM: chance per frame of switching model. 0.001-0.5.
+    manoeuvre_switch_prob: float = 0.02   # chance per frame of switching model. 0.001-0.5.
     init_speed_sigma: float = 3.0     # prior std of a new track's speed, m/s. 0.1-20.
     # Across a new track's measured heading its velocity prior is only the heading's
     # uncertainty times init_speed_sigma, but at least this, m/s. 0.01-20.
@@ -58,7 +59,7 @@ class FilterParams:
     # A heading noisier than this (rad) does not shape the velocity prior. 0-3.2.
     max_heading_sigma_for_prior: float = 0.5
     max_speed: float = 12.0           # particle prior on speed is U(0, max_speed / 2), m/s. 1-40.
-    n_particles: int = 1000           # particle filter size. 50-20000.
+    n_particles: int = 2000           # particle filter size. 50-20000.
     ct_switch_updates: int = 4        # CT starts after this many CV updates (heading known). 2-50.
     heading_update: bool = True       # geometric heading (resolved by motion) as a measurement
     # Kalman: the axis-ratio heading (resolved by motion) is the heading measurement when it is
@@ -623,7 +624,11 @@ class CoordinatedTurnParticle:
 
     It weighs the axis-ratio cue of each wheel directly (no need to pick among the four heading
     candidates), and the rear->front heading modulo pi when the wheels are unlabelled; systematic
-    resampling with a little roughening when the effective size halves.
+    resampling with a little roughening when the effective size halves. With
+    manoeuvre_accel_sigma > 0 each particle also carries the Kalman IMM's two modes (jump
+    Markov): a steady rider's speed noise or a manoeuvring one's, switching with
+    manoeuvre_switch_prob per frame. One speed noise for all had to be the compromise between
+    a steady rider's speed (smoothed over a long window) and a braking one's.
     """
 
     def __init__(self, meas: CyclistMeasurement, params: FilterParams,
@@ -650,13 +655,22 @@ class CoordinatedTurnParticle:
         p[:, 4] = rng.normal(0.0, 0.1, n)
         self.p = p
         self.w = np.full(n, 1.0 / n)
+        self.manoeuvring = (rng.random(n) < 0.5 if params.manoeuvre_accel_sigma > 0
+                            else np.zeros(n, dtype=bool))
         self._cache: tuple[np.ndarray, np.ndarray] | None = None
 
     def predict(self, dt: float) -> None:
         n = len(self.p)
         rng = self.rng
         sd = math.sqrt(max(dt, 1e-6))
-        speed_noise = rng.normal(0.0, self.params.accel_sigma * sd, n)
+        prm = self.params
+        if prm.manoeuvre_accel_sigma > 0:
+            self.manoeuvring ^= rng.random(n) < prm.manoeuvre_switch_prob
+            accel_sigma = np.where(self.manoeuvring, prm.manoeuvre_accel_sigma,
+                                   prm.steady_accel_sigma)
+        else:
+            accel_sigma = np.full(n, prm.accel_sigma)
+        speed_noise = rng.standard_normal(n) * (accel_sigma * sd)
         omega_noise = rng.normal(0.0, self.params.particle_turn_accel_sigma * sd, n)
         # Integrate the noise over the step (half at the start) so positions spread like CV's.
         speed = np.maximum(self.p[:, 3] + 0.5 * speed_noise, 0.0)
@@ -736,12 +750,15 @@ class CoordinatedTurnParticle:
         if 1.0 / np.sum(self.w ** 2) < n / 2:
             idx = systematic_resample(self.w, self.rng)
             self.p = self.p[idx]
+            self.manoeuvring = self.manoeuvring[idx]
             self.w = np.full(n, 1.0 / n)
-            # Roughening keeps the cloud from collapsing onto a few copies.
-            self.p[:, :2] += self.rng.normal(0.0, 0.02, (n, 2))
-            self.p[:, 2] = wrap_angle(self.p[:, 2] + self.rng.normal(0.0, 0.02, n))
-            self.p[:, 3] = np.maximum(self.p[:, 3] + self.rng.normal(0.0, 0.05, n), 0.0)
-            self.p[:, 4] += self.rng.normal(0.0, 0.01, n)
+            # Roughening keeps the cloud from collapsing onto a few copies. Half these sizes
+            # left the 1 s prediction error 5-10 % higher (random tuning seeds), a cloud-scaled
+            # kernel (regularised PF) did no better.
+            self.p[:, :2] += self.rng.normal(0.0, 0.04, (n, 2))
+            self.p[:, 2] = wrap_angle(self.p[:, 2] + self.rng.normal(0.0, 0.04, n))
+            self.p[:, 3] = np.maximum(self.p[:, 3] + self.rng.normal(0.0, 0.1, n), 0.0)
+            self.p[:, 4] += self.rng.normal(0.0, 0.02, n)
         self._cache = None
 
     def mean_cov(self) -> tuple[np.ndarray, np.ndarray]:
