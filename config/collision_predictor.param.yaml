@@ -88,6 +88,7 @@
       use_observed_acceleration: true  # carry the track's recent speed change over the horizon
       accel_window: 5                # recent track speeds the acceleration is fitted to [4, 8]
       accel_significance: 3.0        # an observed acceleration moves the mean beyond this many stds [0, 10]
+      accel_hold_significance: 1.0   # a speed change carried last frame stays carried while its slope keeps this many stds [0, 10]
       max_observed_decel: 4.0        # clip of the observed deceleration (m/s^2) [0, 10]
       max_observed_accel: 0.0        # clip of the observed acceleration (m/s^2) [0, 10]
       use_observed_turn_rate: true   # constant-velocity filter: carry the track's recent heading change over the horizon

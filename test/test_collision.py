@@ -563,3 +563,55 @@ def test_evaluate_collision_table_names_each_recall_once(capsys):
     out = capsys.readouterr().out
     assert out.count('recall_at_1.5s_lead') == 1
     assert 'warned 1/1, 1 with >= 1.5 s lead' in out
+
+
+def test_a_carried_speed_change_is_held_while_its_slope_keeps_its_sign(monkeypatch):
+    """A braking rider's filtered speed plateaus for a few frames: the slope drops below
+    accel_significance stds, but while it keeps the carried sign and accel_hold_significance
+    stds the braking stays in the paths; a slope of the other sign, or one never carried, does
+    not move the mean."""
+    from types import SimpleNamespace
+    from cyclist_state_ros.core import collision
+
+    def rider(accel: float, accel_sigma: float):
+        def samples(n, rng):
+            return MotionSamples(np.array([12.0, 0.0]) + rng.normal(0.0, 0.1, (n, 2)),
+                                 rng.normal(0.0, 0.02, n), rng.normal(4.0, 0.2, n), np.zeros(n))
+        mean = MotionSamples(np.array([[12.0, 0.0]]), np.zeros(1), np.array([4.0]), np.zeros(1))
+        return SimpleNamespace(filter=SimpleNamespace(samples=samples, mean_motion=lambda: mean),
+                               acceleration=lambda window: (accel, accel_sigma))
+
+    monkeypatch.setattr(collision, 'observed_turn_rate',
+                        lambda track, params: collision.ObservedTurn(0.0, 0.0, False, False))
+    params = CollisionParams()
+    assert params.accel_hold_significance < params.accel_significance
+
+    def assess(track, speed_change, **overrides):
+        return collision.assess(track, EgoVehicle(), 0.0, 0.0,
+                                dataclasses.replace(params, **overrides),
+                                np.random.default_rng(0), speed_change)
+
+    clear = assess(rider(-1.2, 0.2), 0)
+    assert clear.speed_change == -1  # 6 stds: carried
+    plateau = rider(-0.4, 0.2)  # 2 stds
+    held, not_carried_before = assess(plateau, -1), assess(plateau, 0)
+    assert held.speed_change == -1 and not_carried_before.speed_change == 0
+    assert assess(plateau, +1).speed_change == 0
+    assert assess(plateau, -1, accel_hold_significance=3.0).speed_change == 0
+    assert assess(rider(-0.1, 0.2), -1).speed_change == 0  # half a std: let go
+    # The held braking stops the rider short of where the unheld paths take it.
+    assert held.path[-1, 0] < not_carried_before.path[-1, 0]
+    # The predictor hands each track's carried sign to its next frame, and forgets it with the
+    # track.
+    predictor = CollisionPredictor(EgoVehicle(), params)
+
+    def path_end(track_id: str, track) -> float:
+        track.id, track.updates = track_id, 20
+        track.filter.mean_cov = lambda: (np.zeros(4), np.eye(4) * 0.01)
+        (warning,) = predictor.warnings(0.0, [track], 0.0, 0.0)
+        return float(warning.predicted_path[-1, 0])
+    assert path_end('a', plateau) == pytest.approx(not_carried_before.path[-1, 0])
+    path_end('a', rider(-1.2, 0.2))
+    assert path_end('a', plateau) == pytest.approx(held.path[-1, 0])
+    predictor.warnings(0.0, [], 0.0, 0.0)
+    assert path_end('a', plateau) == pytest.approx(not_carried_before.path[-1, 0])

@@ -50,6 +50,9 @@ class CollisionParams:
     use_observed_acceleration: bool = True  # carry the track's recent speed change forward
     accel_window: int = 5             # recent track speeds the acceleration is fitted to. 4-8.
     accel_significance: float = 3.0   # |a| must exceed this many stds to move the mean. 0-10.
+    # A speed change carried last frame stays carried while its slope keeps its sign and this
+    # many stds (a braking rider's filtered speed plateaus for a few frames). 0-10.
+    accel_hold_significance: float = 1.0
     max_observed_decel: float = 4.0   # clip of the observed deceleration, m/s^2. 0-10.
     max_observed_accel: float = 0.0   # clip of the observed acceleration, m/s^2. 0-10.
     # A filter without a turn state (constant velocity) gets the track's recent heading change.
@@ -168,6 +171,9 @@ class Prediction:
     # (probability, TTC) of the other predictions the level is also judged by (a lean turn's
     # unbraked or braked one): the shown level holds while any of them supports it.
     alternatives: tuple[tuple[float, float], ...] = ()
+    # Sign of the observed speed change the paths were predicted with (-1 braking, 0 none, +1
+    # speeding up); a lean turn's unbraked alternative does not change it.
+    speed_change: int = 0
 
 
 class ObservedTurn(NamedTuple):
@@ -231,7 +237,11 @@ def observed_turn_rate(track: Track, params: CollisionParams) -> ObservedTurn:
 
 
 def assess(track: Track, ego: EgoVehicle, ego_speed: float, ego_yaw_rate: float,
-           params: CollisionParams, rng: np.random.Generator) -> Prediction:
+           params: CollisionParams, rng: np.random.Generator,
+           speed_change: int = 0) -> Prediction:
+    """speed_change: the sign of the speed change this track's paths carried last frame
+    (Prediction.speed_change); it stays carried while the slope keeps that sign and
+    accel_hold_significance of its stds."""
     times = params.times
     poses = ego_poses(ego_speed, ego_yaw_rate, times)
     samples = track.filter.samples(params.n_samples, rng)
@@ -239,7 +249,9 @@ def assess(track: Track, ego: EgoVehicle, ego_speed: float, ego_yaw_rate: float,
     a_mean, a_sigma = track.acceleration(params.accel_window)
     if params.use_observed_acceleration and math.isfinite(a_sigma):
         # Only a clear speed change moves the mean; a noisy one only widens the spread.
-        if abs(a_mean) < params.accel_significance * a_sigma:
+        held = (speed_change != 0 and math.copysign(1.0, a_mean) == speed_change
+                and abs(a_mean) >= params.accel_hold_significance * a_sigma)
+        if abs(a_mean) < params.accel_significance * a_sigma and not held:
             a_mean = 0.0
         a_mean = float(np.clip(a_mean, -params.max_observed_decel, params.max_observed_accel))
     else:
@@ -275,6 +287,7 @@ def assess(track: Track, ego: EgoVehicle, ego_speed: float, ego_yaw_rate: float,
         if _alarm(unbraked, params) > _alarm(prediction, params):
             prediction, unbraked = unbraked, prediction
         prediction.alternatives = ((unbraked.probability, unbraked.time_to_collision),)
+    prediction.speed_change = int(np.sign(a_mean))
     return prediction
 
 
@@ -372,15 +385,19 @@ class CollisionPredictor:
         self.params = params
         self.rng = np.random.default_rng(params.seed)
         self.hysteresis = WarningHysteresis(params)
+        self.speed_changes: dict[str, int] = {}
 
     def reset(self) -> None:
         self.hysteresis = WarningHysteresis(self.params)
+        self.speed_changes = {}
 
     def warnings(self, time: float, tracks: list[Track], ego_speed: float,
                  ego_yaw_rate: float) -> list[CollisionWarning]:
         out = []
         for track in tracks:
-            pred = assess(track, self.ego, ego_speed, ego_yaw_rate, self.params, self.rng)
+            pred = assess(track, self.ego, ego_speed, ego_yaw_rate, self.params, self.rng,
+                          self.speed_changes.get(track.id, 0))
+            self.speed_changes[track.id] = pred.speed_change
             # A new track's velocity is still mostly its prior (a standing start), and a very
             # uncertain velocity makes any probability a guess: such a track may show CAUTION
             # but not WARNING.
@@ -396,5 +413,7 @@ class CollisionPredictor:
                                         time_to_collision=pred.time_to_collision,
                                         distance=pred.distance, predicted_path=pred.path,
                                         path_dt=self.params.path_dt))
-        self.hysteresis.forget_except({t.id for t in tracks})
+        alive = {t.id for t in tracks}
+        self.hysteresis.forget_except(alive)
+        self.speed_changes = {k: v for k, v in self.speed_changes.items() if k in alive}
         return out

@@ -130,6 +130,8 @@ PARAMETERS: list[ParamSpec] = [
     _p('collision', 'accel_window', 4, 8, 'recent track speeds the acceleration is fitted to'),
     _p('collision', 'accel_significance', 0.0, 10.0,
        'an observed acceleration moves the mean beyond this many stds'),
+    _p('collision', 'accel_hold_significance', 0.0, 10.0,
+       'a speed change carried last frame stays carried while its slope keeps this many stds'),
     _p('collision', 'max_observed_decel', 0.0, 10.0, 'clip of the observed deceleration (m/s^2)'),
     _p('collision', 'max_observed_accel', 0.0, 10.0, 'clip of the observed acceleration (m/s^2)'),
     _p('collision', 'use_observed_turn_rate', None, None,
