@@ -538,3 +538,23 @@ def test_lean_of_a_stopped_rider_is_not_a_yaw_rate():
                   updates=10)
     track.record_lean(1.0, meas, min_speed=0.0)
     assert len(track.lean_history) == 0
+
+
+def test_innovation_likelihood_is_filterpys_without_scipy():
+    """The IMM weighs its models by innovation_likelihood: the same number as filterpy's
+    kf.likelihood, for a position update and for a one-dimensional heading update."""
+    from filterpy.kalman import KalmanFilter
+    from cyclist_state_ros.core.tracking import innovation_likelihood
+
+    kf = KalmanFilter(dim_x=4, dim_z=2)
+    kf.x = np.array([10.0, -2.0, 1.0, 3.0])
+    kf.P = np.diag([0.3, 0.2, 1.0, 0.8])
+    kf.H = np.hstack([np.eye(2), np.zeros((2, 2))])
+    kf.update(np.array([10.4, -2.3]), R=np.array([[0.05, 0.01], [0.01, 0.04]]))
+    assert innovation_likelihood(kf) == pytest.approx(kf.likelihood, rel=1e-9)
+    h = np.array([[0.0, 0.0, -0.3, 0.1]])
+    kf.update(np.array([0.7]), R=np.array([[0.02]]), H=h)
+    assert innovation_likelihood(kf) == pytest.approx(kf.likelihood, rel=1e-9)
+    # Far out in the tail it stays positive, as filterpy's does (the IMM divides by the sum).
+    kf.update(np.array([1e4, 1e4]), R=np.eye(2) * 1e-3)
+    assert innovation_likelihood(kf) > 0.0

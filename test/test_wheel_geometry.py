@@ -263,3 +263,14 @@ def test_a_tyre_width_not_below_the_wheel_diameter_is_refused():
     with pytest.raises(ValueError):
         WheelGeometryParams(wheel_diameter_min=0.2, wheel_diameter_max=0.3, tyre_width=0.2)
     WheelGeometryParams(wheel_diameter_min=0.3, wheel_diameter_max=1.0, tyre_width=0.15)
+
+
+def test_wrap_angle_maps_scalars_and_arrays_to_half_open_pi_interval():
+    angles = np.array([-7.0, -math.pi, -1.0, 0.0, math.pi, 3.5, 12.0])
+    wrapped = wrap_angle(angles)
+    assert np.all(wrapped > -math.pi - 1e-12) and np.all(wrapped <= math.pi)
+    assert np.allclose(np.sin(wrapped), np.sin(angles)) and np.allclose(np.cos(wrapped),
+                                                                        np.cos(angles))
+    assert wrap_angle(-math.pi) == pytest.approx(math.pi)
+    for a in angles:
+        assert wrap_angle(float(a)) == pytest.approx(float(wrap_angle(np.array(a))), abs=1e-12)

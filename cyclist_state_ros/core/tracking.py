@@ -12,6 +12,7 @@ from __future__ import annotations
 from collections import deque
 from dataclasses import dataclass, field
 import math
+import sys
 from typing import Protocol
 
 import numpy as np
@@ -262,6 +263,18 @@ def _white_acceleration_q(dt: float, accel_sigma: float) -> np.ndarray:
     return qm
 
 
+def innovation_likelihood(kf: KalmanFilter) -> float:
+    """kf.likelihood (the density of its last innovation) without scipy's per-call argument
+    checks, which took a fifth of an IMM update."""
+    y, s = np.atleast_1d(kf.y), np.atleast_2d(kf.S)
+    sign, logdet = np.linalg.slogdet(s)
+    if sign <= 0:
+        return kf.likelihood  # singular: filterpy's pseudo-inverse
+    lh = math.exp(-0.5 * (float(y @ np.linalg.solve(s, y)) + logdet
+                          + len(y) * math.log(2.0 * math.pi)))
+    return lh if lh > 0.0 else sys.float_info.min
+
+
 class ConstantVelocityKalman:
     """Kalman filter over (x, y, vx, vy) with white-acceleration noise (filterpy).
 
@@ -352,7 +365,7 @@ class ConstantVelocityKalman:
         likelihood = np.empty(len(self.models))
         for k, kf in enumerate(self.models):
             kf.update(xy, R=cov)
-            likelihood[k] = kf.likelihood
+            likelihood[k] = innovation_likelihood(kf)
         if len(self.models) > 1:
             mu = self.mu * likelihood
             # Both models may explain a wild measurement equally badly: keep the weights.
@@ -395,7 +408,7 @@ class ConstantVelocityKalman:
             h = np.array([[0.0, 0.0, -mvy / s2, mvx / s2]])
             innovation = float(wrap_angle(resolved[0] - math.atan2(mvy, mvx)))
             kf.update(np.array([h[0] @ kf.x + innovation]), R=np.array([[r]]), H=h)
-            likelihood[k] = kf.likelihood
+            likelihood[k] = innovation_likelihood(kf)
         if len(self.models) > 1 and np.all(np.isfinite(likelihood)):
             # The heading weighs the models too: a frame turned beyond the weave is a manoeuvre.
             mu = self.mu * likelihood

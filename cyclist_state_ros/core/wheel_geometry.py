@@ -192,7 +192,10 @@ def heading_candidates(bearing: float, delta: float) -> np.ndarray:
 
 def wrap_angle(a: np.ndarray | float) -> np.ndarray | float:
     """Angles to (-pi, pi]."""
-    return np.arctan2(np.sin(a), np.cos(a))
+    # A modulo, not arctan2(sin, cos): a quarter of the time on the particle filter's arrays.
+    if isinstance(a, (float, int)):
+        return math.pi - (math.pi - a) % (2.0 * math.pi)
+    return np.pi - np.mod(np.pi - np.asarray(a, dtype=float), 2.0 * np.pi)
 
 
 def _ellipse_arrays(ellipses: list[Ellipse]) -> np.ndarray:
