@@ -29,6 +29,7 @@ from cyclist_state_ros.core.ego import EgoVehicle
 from cyclist_state_ros.core.ellipse import ellipse_points
 from cyclist_state_ros.core.tracking import FrameInput
 from cyclist_state_ros.core.types import Ellipse, WHEEL_FRONT, WHEEL_REAR
+from cyclist_state_ros.core.wheel_geometry import wrap_angle
 from cyclist_state_ros.data.groundtruth import (CollisionTruth, CyclistTruth, EgoTruth, FrameTruth,
                                                 SequenceTruth, WheelTruth)
 
@@ -76,7 +77,7 @@ def scene_truth(scene, camera: CameraModel) -> SequenceTruth:
             frames[k].cyclists.append(CyclistTruth(
                 trackid=spec.trackid, x=float(mid_b[k, 0]), y=float(mid_b[k, 1]),
                 vx=float(vel_b[k, 0]), vy=float(vel_b[k, 1]),
-                heading=float(math.atan2(math.sin(heading_b[k]), math.cos(heading_b[k]))),
+                heading=float(wrap_angle(heading_b[k])),
                 speed=float(st['speed'][k]), wheel_diameter=spec.bike.wheel_diameter,
                 wheelbase=spec.bike.wheelbase))
             # The renderer's exact wheels (lean into curves, steering): the same circles it
