@@ -185,12 +185,13 @@ def test_merge_drops_nested_and_doubled_boxes_but_keeps_overlapping_wheel_pairs(
 
     boxes = np.array([[100, 100, 140, 180.0],   # a wheel
                       [110, 120, 130, 160],     # its hub, nested: dropped
-                      [102, 101, 141, 181],     # the same wheel again (IoU > 0.7): dropped
-                      [108, 96, 146, 172],      # the rear wheel behind it (front view): kept
+                      [102, 101, 141, 181],     # the same wheel again (IoU 0.90): dropped
+                      [96, 110, 138, 196],      # a doubled, taller peak of it (IoU 0.64): dropped
+                      [114, 96, 152, 172],      # the rear wheel behind it (front view, IoU 0.44): kept
                       [300, 100, 340, 180]])    # the band pass's copy of another wheel ...
     band = np.array([[301, 101, 341, 181.0]])  # ... IoU > 0.5 across passes: dropped
-    base = RawDetections(boxes, np.array([0.9, 0.8, 0.7, 0.6, 0.5]), np.full(5, 0.5),
-                         np.zeros((5, 2)))
+    base = RawDetections(boxes, np.array([0.9, 0.8, 0.7, 0.65, 0.6, 0.5]), np.full(6, 0.5),
+                         np.zeros((6, 2)))
     far = RawDetections(band, np.array([0.4]), np.full(1, 0.5), np.zeros((1, 2)))
     merged = WheelDetector._merge([(0, base), (1, far)])
-    np.testing.assert_allclose(merged.boxes, boxes[[0, 3, 4]])
+    np.testing.assert_allclose(merged.boxes, boxes[[0, 4, 5]])

@@ -32,6 +32,11 @@ ENCODINGS = ('bgr8', 'rgb8', 'mono8')
 # Input normalisation shared by training and inference.
 PIXEL_MEAN = 0.45
 PIXEL_STD = 0.25
+# Detections overlapping a better one by more than this are the same wheel. Same-pass doubled
+# peaks were allowed up to 0.7 before: on the validation split every kept pair at IoU 0.5-0.7
+# was one wheel twice (12 of 12 over validation and test), the two wheels of one bicycle
+# overlapped at most 0.47; box F1 0.847 -> 0.854 (validation), 0.898 -> 0.903 (test).
+DUPLICATE_IOU = 0.5
 
 
 @dataclass
@@ -382,15 +387,14 @@ class WheelDetector:
     @staticmethod
     def _merge(parts: list[tuple[int, RawDetections]]) -> RawDetections:
         """Union of the passes, best score first, dropping
-        - a box of another pass overlapping a kept one (IoU > 0.5): the same wheel seen twice;
-        - a box of the same pass overlapping a kept one (IoU > 0.7): a doubled peak;
+        - a box overlapping a kept one (IoU > DUPLICATE_IOU): the same wheel seen twice, by
+          the other pass or as a doubled peak of the same pass;
         - a box mostly inside a kept box at most half its area: the hub or rim of that wheel
           (the two wheels of one bicycle never nest like that, even seen from the front).
         """
         if not parts:
             return RawDetections.empty()
         all_dets = RawDetections.concat([p for _, p in parts])
-        source = np.concatenate([np.full(len(p.scores), k) for k, p in parts])
         order = np.argsort(-all_dets.scores, kind='stable')
         boxes = all_dets.boxes
         iou = box_iou(boxes, boxes)
@@ -401,9 +405,8 @@ class WheelDetector:
             if not keep[i]:
                 continue
             later = order[rank + 1:]
-            limit = np.where(source[later] != source[i], 0.5, 0.7)
             nested = (inside[i, later] > 0.7) & (area[later] <= 0.5 * area[i])
-            keep[later[(iou[i, later] > limit) | nested]] = False
+            keep[later[(iou[i, later] > DUPLICATE_IOU) | nested]] = False
         return all_dets.select(keep)
 
     def describe(self) -> dict:
