@@ -528,6 +528,37 @@ def test_a_lean_turn_must_turn_the_heading_more_than_the_weaves_swings():
         pytest.approx(0.4)
 
 
+def test_a_young_tracks_clear_fast_lean_calls_a_turn():
+    """A track born just before a turn has seen too little of the rider's weave for the weave
+    rules (lean_weave_frames), and the turn's run of leans to one side keeps it so: a clear lean
+    at lean_young_min_rate or faster calls the turn; a slower one, an unclear one, or any with
+    the rule off (0) does not; a track that knows the weave is judged by the weave rules."""
+    from types import SimpleNamespace
+    from cyclist_state_ros.core.collision import ObservedTurn, observed_turn_rate
+    from cyclist_state_ros.core.tracking import LeanTurn
+
+    def track(lean: LeanTurn):  # a turning filter (not constant velocity) turning at 0
+        motion = SimpleNamespace(omega=np.array([0.0]))
+        return SimpleNamespace(filter=SimpleNamespace(mean_motion=lambda: motion),
+                               lean_turn_rate=lambda *_: lean)
+    params = CollisionParams(lean_young_min_rate=0.3, lean_weave_frames=5)
+    young = LeanTurn(omega=0.4, sigma=0.1, weave=0.0, weave_frames=4, swing=0.15,
+                     weave_swing=0.0)
+    assert observed_turn_rate(track(young), params) == ObservedTurn(
+        pytest.approx(0.4), 0.1, replaces=True, from_lean=True)
+    slow = LeanTurn(omega=0.28, sigma=0.05, weave=0.0, weave_frames=4)
+    assert observed_turn_rate(track(slow), params) == ObservedTurn()
+    unclear = LeanTurn(omega=0.4, sigma=0.15, weave=0.0, weave_frames=4)  # < 3 stds
+    assert observed_turn_rate(track(unclear), params) == ObservedTurn()
+    assert observed_turn_rate(track(young), CollisionParams(lean_young_min_rate=0.0)) == \
+        ObservedTurn()
+    known_weave = LeanTurn(omega=0.4, sigma=0.1, weave=0.25, weave_frames=12, swing=0.15,
+                           weave_swing=0.1)  # gate 2 x 0.25 = 0.5 rad/s: a swing of the weave
+    assert observed_turn_rate(track(known_weave), params) == ObservedTurn(replaces=True)
+    with pytest.raises(ValueError, match='lean_young_min_rate'):
+        CollisionParams(lean_young_min_rate=2.5)
+
+
 @pytest.mark.parametrize('min_lead', [1.0, 1.5])
 def test_lead_counts_per_role_count_each_cyclist_once(min_lead):
     from cyclist_state_ros.core.collision_metrics import SequenceResult, summarize

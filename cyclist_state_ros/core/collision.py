@@ -74,6 +74,11 @@ class CollisionParams:
     # (0-10) times the largest of the runs the other way before it (a weave's swings alternate,
     # a turn's heading change grows).
     lean_swing_gate: float = 1.0
+    # A track that has seen fewer than lean_weave_frames of the rider's weave (born just before
+    # a turn: far riders are found late) calls a lean turn when the lean's yaw rate is clear
+    # and at least lean_young_min_rate (rad/s, 0-2; 0: never): the weave's frames never come
+    # while the turn's run of leans to one side goes on.
+    lean_young_min_rate: float = 0.4
     # While the lean shows a turn, the paths are also predicted without an observed deceleration
     # and the more alarming prediction kept: the filtered speed's noise reads as braking now
     # and then (the hypotheses keep the acceleration's spread).
@@ -94,6 +99,9 @@ class CollisionParams:
             # Fewer than 3 frames measure no weave at all; a negative gate would pass anything.
             raise ValueError(f'need lean_weave_frames >= 3 and lean_swing_gate >= 0, got '
                              f'{self.lean_weave_frames}, {self.lean_swing_gate}')
+        if not 0.0 <= self.lean_young_min_rate <= 2.0:
+            raise ValueError(f'lean_young_min_rate must be in [0, 2] rad/s, got '
+                             f'{self.lean_young_min_rate}')
         if self.lean_weave_frames > self.lean_weave_window:
             # The weave is counted within lean_weave_window: no lean turn could ever be called.
             raise ValueError(f'need lean_weave_frames <= lean_weave_window, got '
@@ -222,6 +230,10 @@ def observed_turn_rate(track: Track, params: CollisionParams) -> ObservedTurn:
     if (lean.weave_frames >= params.lean_weave_frames and clear(lean.omega, lean.sigma)
             and outswings):
         # The lean is the yaw rate now; the heading's slope lags a turn's start.
+        return ObservedTurn(clipped(lean.omega), lean.sigma, replaces=not cv, from_lean=True)
+    if (lean.weave_frames < params.lean_weave_frames and params.lean_young_min_rate > 0.0
+            and clear(lean.omega, lean.sigma) and abs(lean.omega) >= params.lean_young_min_rate):
+        # Too young a track to know the weave: a lean beyond any weave's yaw rate is a turn.
         return ObservedTurn(clipped(lean.omega), lean.sigma, replaces=not cv, from_lean=True)
     if cv and params.use_observed_turn_rate:
         w_mean, w_sigma = track.turn_rate(params.turn_window)
