@@ -8,6 +8,7 @@ base_link, then yaw (about z, positive turns left), pitch (about y, positive loo
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from functools import cached_property
 import math
 
 import numpy as np
@@ -51,7 +52,8 @@ class CameraModel:
     def intrinsic_matrix(self) -> np.ndarray:
         return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
 
-    @property
+    # Cached (the model is frozen) and read-only: the predictor asks for them for every frame.
+    @cached_property
     def rotation_base_from_optical(self) -> np.ndarray:
         cy_, sy_ = math.cos(self.yaw), math.sin(self.yaw)
         cp, sp = math.cos(self.pitch), math.sin(self.pitch)
@@ -59,11 +61,15 @@ class CameraModel:
         rz = np.array([[cy_, -sy_, 0.0], [sy_, cy_, 0.0], [0.0, 0.0, 1.0]])
         ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
         rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
-        return rz @ ry @ rx @ _OPTICAL_IN_BASE
+        rotation = rz @ ry @ rx @ _OPTICAL_IN_BASE
+        rotation.setflags(write=False)
+        return rotation
 
-    @property
+    @cached_property
     def position(self) -> np.ndarray:
-        return np.array([self.x, self.y, self.z])
+        position = np.array([self.x, self.y, self.z])
+        position.setflags(write=False)
+        return position
 
     def scaled(self, width: int, height: int) -> 'CameraModel':
         """The same camera with its image resampled to width x height."""

@@ -206,11 +206,12 @@ def _ellipse_arrays(ellipses: list[Ellipse]) -> np.ndarray:
 def _quadratic_forms(params: np.ndarray) -> np.ndarray:
     """(N, 5) ellipse parameters -> (N, 2, 2) Q with (x - c)^T Q (x - c) = 1 on the ellipse."""
     c, s = np.cos(params[:, 4]), np.sin(params[:, 4])
-    rot = np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)
-    inv_axes = np.zeros((len(params), 2, 2))
-    inv_axes[:, 0, 0] = 1.0 / params[:, 2] ** 2
-    inv_axes[:, 1, 1] = 1.0 / params[:, 3] ** 2
-    return rot @ inv_axes @ np.swapaxes(rot, 1, 2)
+    ia, ib = 1.0 / params[:, 2] ** 2, 1.0 / params[:, 3] ** 2  # R diag(ia, ib) R^T, written out
+    q = np.empty((len(params), 2, 2))
+    q[:, 0, 0] = c * c * ia + s * s * ib
+    q[:, 1, 1] = s * s * ia + c * c * ib
+    q[:, 0, 1] = q[:, 1, 0] = c * s * (ia - ib)
+    return q
 
 
 def _lowest_points(params: np.ndarray) -> np.ndarray:
@@ -285,12 +286,10 @@ def wheels_on_ground(ellipses: list[Ellipse], camera: CameraModel,
     m2 = _cross(d_opt, m)
     # Pinhole Jacobian at unit range along the ray: du = fx / Z (dX - X/Z dZ), Z = d_z.
     xn, yn, dz = d_opt[:, 0] / d_opt[:, 2], d_opt[:, 1] / d_opt[:, 2], d_opt[:, 2]
-    j1 = np.zeros((n, 2, 3))
-    j1[:, 0, 0] = camera.fx / dz
-    j1[:, 0, 2] = -camera.fx * xn / dz
-    j1[:, 1, 1] = camera.fy / dz
-    j1[:, 1, 2] = -camera.fy * yn / dz
-    j2 = np.stack([np.einsum('nij,nj->ni', j1, m), np.einsum('nij,nj->ni', j1, m2)], axis=-1)
+    # (N, 2 pixel, 2 plane): that Jacobian applied to the plane's axes m and m2.
+    axes = np.stack([m, m2], axis=-1)  # (N, 3, 2)
+    j2 = np.stack([(camera.fx / dz)[:, None] * (axes[:, 0] - xn[:, None] * axes[:, 2]),
+                   (camera.fy / dz)[:, None] * (axes[:, 1] - yn[:, None] * axes[:, 2])], axis=1)
     q_plane = np.swapaxes(j2, 1, 2) @ _quadratic_forms(safe) @ j2
     s_major, ratio, ratio_sigma, major_dir = _mid_plane_shape(
         q_plane, sigma_px / safe[:, 2], params)
@@ -345,13 +344,11 @@ def wheels_on_ground(ellipses: list[Ellipse], camera: CameraModel,
     tilt_sigma = np.minimum(sigma_px / np.maximum(safe[:, 2] - safe[:, 3], 1e-6), math.pi)
     # A circle of normal n seen along d keeps its full-length diameter along n x d. With heading
     # psi and lean phi (+ left), n = cos(phi) (-sin psi, cos psi, 0) - sin(phi) z: the crosses of
-    # x, y and -z with d, in the (m, m2) plane, give the tilt of any heading and lean.
+    # x, y and -z with d, in the (m, m2) plane, give the tilt of any heading and lean. For an
+    # axis e, (e x d) . m = e . (d x m) = e . m2 and (e x d) . m2 = e . (d x m2) = -e . m.
     m_base, m2_base = m @ r_opt.T, m2 @ r_opt.T
-    crosses = [_cross(np.broadcast_to(axis, d_base.shape), d_base)
-               for axis in (np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0]),
-                            np.array([0.0, 0.0, -1.0]))]
-    lean_basis = np.stack([np.stack([np.einsum('ni,ni->n', c, b) for b in (m_base, m2_base)], -1)
-                           for c in crosses], 1)
+    axis_sign = np.array([1.0, 1.0, -1.0])
+    lean_basis = np.stack([m2_base * axis_sign, -m_base * axis_sign], -1)
 
     nan2 = np.full(2, np.nan)
     for arr in (xy, g0, size_xy):
