@@ -274,3 +274,20 @@ def test_wrap_angle_maps_scalars_and_arrays_to_half_open_pi_interval():
     assert wrap_angle(-math.pi) == pytest.approx(math.pi)
     for a in angles:
         assert wrap_angle(float(a)) == pytest.approx(float(wrap_angle(np.array(a))), abs=1e-12)
+
+
+def test_camera_mounting_is_cached_read_only_and_per_camera():
+    """The rotation and position are cached on the frozen camera: nobody may change them in
+    place, and a camera made from another by replace() computes its own."""
+    cam = tdcb_default_camera()
+    with pytest.raises(ValueError):
+        cam.position[0] = 0.0
+    with pytest.raises(ValueError):
+        cam.rotation_base_from_optical[0, 0] = 2.0
+    cached = cam.rotation_base_from_optical
+    turned = replace(cam, yaw=cam.yaw + 0.3, x=cam.x + 1.0)
+    c, s = math.cos(0.3), math.sin(0.3)
+    rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    np.testing.assert_allclose(turned.rotation_base_from_optical, rz @ cached, atol=1e-12)
+    np.testing.assert_allclose(turned.position, cam.position + [1.0, 0.0, 0.0])
+    assert cam.rotation_base_from_optical is cached
