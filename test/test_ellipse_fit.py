@@ -520,3 +520,51 @@ def test_foot_points_are_the_nearest_points_of_the_ellipse(a, b):
     assert np.allclose((qx / a) ** 2 + (qy / b) ** 2, 1.0, atol=1e-6)
     inside = (x / a) ** 2 + (y / b) ** 2 < 1.0
     assert np.all((nx * (x - qx) + ny * (y - qy) < 0) == inside)  # signed: negative inside
+
+
+def _drawn_disc(center: tuple[float, float], semi_axes: tuple[float, float], angle_deg: float,
+                size: int) -> np.ndarray:
+    """A dark filled ellipse on gray, drawn by cv2 at sub-pixel precision (pixel i's centre at
+    i: the convention of the ground truth and of every ellipse the fitter returns)."""
+    image = np.full((size, size, 3), 170, np.uint8)
+    f = 1 << 8
+    cv2.ellipse(image, (round(center[0] * f), round(center[1] * f)),
+                (round(semi_axes[0] * f), round(semi_axes[1] * f)), angle_deg, 0, 360,
+                (40, 40, 40), -1, cv2.LINE_AA, 8)
+    return image
+
+
+@pytest.mark.parametrize('semi_major', [12.0, 110.0])  # crops upscaled ~4x, downscaled ~0.4x
+def test_fitted_centres_are_unbiased_where_the_crop_is_resized(semi_major):
+    """A resized crop's pixel centres map as (i + 0.5) s - 0.5, not i s: scaling indices put
+    every centre (s - 1) / 2 working px (0.37 px at 4x) right of and below the wheel."""
+    rng = np.random.default_rng(7)
+    errors = []
+    for _ in range(16):
+        size = int(4 * semi_major)
+        cx, cy = size / 2 + rng.uniform(-2, 2), size / 2 + rng.uniform(-2, 2)
+        truth = Ellipse(cx, cy, semi_major, 0.6 * semi_major, math.radians(90 + rng.uniform(-20, 20)))
+        image = _drawn_disc((cx, cy), (semi_major, 0.6 * semi_major), math.degrees(truth.angle),
+                            size)
+        x0, y0, x1, y1 = (cx - semi_major, cy - semi_major, cx + semi_major, cy + semi_major)
+        fitted = fit_wheel_ellipse(image, (x0, y0, x1, y1))
+        assert fitted is not None
+        errors.append((fitted.ellipse.center_x - cx, fitted.ellipse.center_y - cy))
+    median = np.median(np.array(errors), axis=0)
+    assert np.all(np.abs(median) < 0.1), median
+
+
+def test_the_wheel_drawer_puts_its_wheels_where_its_truth_says():
+    """render_wheel draws on a supersampled canvas: its truth is where the fitter finds it."""
+    rng = np.random.default_rng(11)
+    errors = []
+    for _ in range(40):
+        w = render_wheel(rng, size=int(rng.uniform(30, 120)), blur_px=0.0, occluder=False,
+                         axis_ratio=float(rng.uniform(0.5, 1.0)))
+        fitted = fit_wheel_ellipse(w.image, w.box)
+        if fitted is not None:
+            errors.append((fitted.ellipse.center_x - w.ellipse.center_x,
+                           fitted.ellipse.center_y - w.ellipse.center_y))
+    assert len(errors) >= 30
+    median = np.median(np.array(errors), axis=0)
+    assert np.all(np.abs(median) < 0.1), median

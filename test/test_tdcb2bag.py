@@ -110,9 +110,12 @@ def test_interrupted_conversion_leaves_a_readable_bag(shared_data, tmp_path, sig
     n_frames = 80
     make_real_root(shared_data, root, n_frames=n_frames)
     out = tmp_path / 'bag'
+    # Ctrl-C's default action in the converter even when this test runs as a background job,
+    # whose shell ignores SIGINT for it (inherited: the converter would write every frame).
     proc = subprocess.Popen(CLI + ['tdcb2bag', '--root', str(root), '--split', 'test',
                                    '--sequence', SEQ, '--out', str(out)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and proc.poll() is None:
         files = list(out.glob('*.mcap')) if out.exists() else []

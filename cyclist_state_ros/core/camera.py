@@ -22,6 +22,21 @@ _OPTICAL_IN_BASE = np.array([[0.0, 0.0, 1.0],
                              [0.0, -1.0, 0.0]])
 
 
+def rescale_pixel_coords(coords: np.ndarray, scale_x: float, scale_y: float,
+                         origin_x: float = 0.0, origin_y: float = 0.0) -> np.ndarray:
+    """Pixel-index coordinates (pixel i's centre at i: the ground truth's and cv2 drawing's
+    convention) of image A -> those of image B, where B's continuous coordinates (pixel i spans
+    [i, i + 1): cv2.resize's convention) are (A's - origin) * scale. coords: (..., 2k) as x, y pairs.
+    Scaling index coordinates directly would shift them by (scale - 1) / 2 px."""
+    coords = np.asarray(coords, dtype=float)
+    if coords.shape[-1] % 2:
+        raise ValueError(f'coords must hold x, y pairs in the last axis, got shape {coords.shape}')
+    reps = coords.shape[-1] // 2
+    scale = np.tile([scale_x, scale_y], reps)
+    origin = np.tile([origin_x, origin_y], reps)
+    return (coords + 0.5 - origin) * scale - 0.5
+
+
 @dataclass(frozen=True)
 class CameraModel:
     """Intrinsics (pixels) and mounting (base_link, metres and radians) of one camera."""
@@ -74,8 +89,9 @@ class CameraModel:
     def scaled(self, width: int, height: int) -> 'CameraModel':
         """The same camera with its image resampled to width x height."""
         sx, sy = width / self.width, height / self.height
+        cx, cy = rescale_pixel_coords([self.cx, self.cy], sx, sy)
         return replace(self, width=width, height=height, fx=self.fx * sx, fy=self.fy * sy,
-                       cx=(self.cx + 0.5) * sx - 0.5, cy=(self.cy + 0.5) * sy - 0.5)
+                       cx=float(cx), cy=float(cy))
 
     def base_to_optical(self, points: np.ndarray) -> np.ndarray:
         """(N, 3) base_link points -> (N, 3) camera_optical points."""

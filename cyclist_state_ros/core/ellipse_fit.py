@@ -69,6 +69,7 @@ from typing import Sequence
 import cv2
 import numpy as np
 
+from cyclist_state_ros.core.camera import rescale_pixel_coords
 from cyclist_state_ros.core.types import Ellipse, WheelDetection, WheelEllipse
 
 ENCODINGS = ('mono8', 'bgr8', 'rgb8')
@@ -1382,9 +1383,14 @@ def _point_distances(geo_row: np.ndarray, pts: np.ndarray) -> np.ndarray:
     return np.abs(uu * uu + vv * vv - 1.0) / (np.hypot(gx, gy) + 1e-12)
 
 
-def _to_ellipse(row: np.ndarray, scale: float, offset: tuple[float, float]) -> Ellipse:
+def _to_ellipse(row: np.ndarray, sx: float = 1.0, sy: float = 1.0,
+                offset: tuple[float, float] = (0.0, 0.0)) -> Ellipse:
+    """A working-image ellipse in the image's pixels (the crop at offset, resized by sx, sy)."""
     cx, cy, a, b, ang = (float(v) for v in row)
-    return Ellipse(cx / scale + offset[0], cy / scale + offset[1], a / scale, b / scale, ang)
+    # The inverse of the crop's resize: pixel centres, not pixel indices, scale.
+    x, y = rescale_pixel_coords([cx, cy], 1.0 / sx, 1.0 / sy, -offset[0] * sx, -offset[1] * sy)
+    scale = 0.5 * (sx + sy)
+    return Ellipse(float(x), float(y), a / scale, b / scale, ang)
 
 
 def _distinct_best(geo: np.ndarray, score: np.ndarray, count: int) -> np.ndarray:
@@ -1456,7 +1462,7 @@ def detect_ellipses(image: np.ndarray, params: EllipseFitParams | None = None,
             & (residual <= params.max_residual))
     keep = _cluster(geo[good], full_support[good])
     idx = np.nonzero(good)[0][keep]
-    return [WheelEllipse(_to_ellipse(geo[k], 1.0, (0.0, 0.0)), float(full_support[k]),
+    return [WheelEllipse(_to_ellipse(geo[k]), float(full_support[k]),
                          float(residual[k])) for k in idx]
 
 
@@ -1522,8 +1528,7 @@ def fit_wheel_ellipse_detailed(image: np.ndarray, box, params: EllipseFitParams 
     min_minor = max(2.0, 0.5 * params.min_axis_ratio * params.work_size)
     scored = _candidates(e, params, box_mode=True, min_semi_minor=min_minor, diagonal_too=True)
     # Box prior: the ellipse's bounding box should overlap the detection box.
-    box_work = np.array([(x_min - cx0) * sx, (y_min - cy0) * sy,
-                         (x_max - cx0) * sx, (y_max - cy0) * sy])
+    box_work = rescale_pixel_coords([x_min, y_min, x_max, y_max], sx, sy, cx0, cy0)
     scored.geo, scored.support, scored.visible = _outlines_within_box(
         scored.geo, scored.support, scored.visible, e, box_work, params.min_support)
     iou, fits = _fits_box(scored.geo, scored.visible, box_work)
@@ -1598,7 +1603,7 @@ def fit_wheel_ellipse_detailed(image: np.ndarray, box, params: EllipseFitParams 
     else:
         # Support and residual stay those of the pick, the least-squares fit to the same band.
         final = _fit_tyre_outline(final, e)
-    ellipse = _to_ellipse(final, scale, (cx0, cy0))
+    ellipse = _to_ellipse(final, sx, sy, (cx0, cy0))
     labelled = isinstance(box, WheelDetection)
     result = WheelEllipse(ellipse, float(final_support), float(final_residual / scale),
                           wheel=box.wheel if labelled else 0,

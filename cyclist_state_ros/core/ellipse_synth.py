@@ -14,6 +14,7 @@ import math
 import cv2
 import numpy as np
 
+from cyclist_state_ros.core.camera import rescale_pixel_coords
 from cyclist_state_ros.core.ellipse import ellipse_bounding_box
 from cyclist_state_ros.core.types import Ellipse
 
@@ -35,7 +36,10 @@ def _fill_ellipse(canvas: np.ndarray, ellipse: Ellipse, inset: float, color) -> 
     semi_minor = ellipse.semi_minor - inset
     if semi_minor <= 0.0:
         return
-    center = (int(round(ellipse.center_x * f)), int(round(ellipse.center_y * f)))
+    # Output pixel i is the mean of canvas pixels [i SS, (i + 1) SS): its centre there is
+    # (i + 0.5) SS - 0.5, not i SS (which drew every shape (SS - 1) / (2 SS) px up and left).
+    cx, cy = rescale_pixel_coords([ellipse.center_x, ellipse.center_y], _SS, _SS)
+    center = (int(round(cx * (1 << shift))), int(round(cy * (1 << shift))))
     axes = (int(round((ellipse.semi_major - inset) * f)), int(round(semi_minor * f)))
     cv2.ellipse(canvas, center, axes, math.degrees(ellipse.angle), 0, 360, color, -1,
                 cv2.LINE_AA, shift)
@@ -96,8 +100,8 @@ def render_wheel(rng: np.random.Generator, size: int = 96, axis_ratio: float | N
         t = 2 * math.pi * k / 16 + float(rng.uniform(0, 0.2))
         ux, uy = (a - inset) * math.cos(t), max(b - inset, 0.0) * math.sin(t)
         px, py = cx + ca * ux - sa * uy, cy + sa * ux + ca * uy
-        cv2.line(big, (int(cx * _SS), int(cy * _SS)), (int(px * _SS), int(py * _SS)),
-                 rim_color, max(1, _SS // 2), cv2.LINE_AA)
+        hub_px, end_px = rescale_pixel_coords([[cx, cy], [px, py]], _SS, _SS).round().astype(int)
+        cv2.line(big, tuple(hub_px), tuple(end_px), rim_color, max(1, _SS // 2), cv2.LINE_AA)
     hub = Ellipse(cx, cy, 0.08 * a, 0.08 * b, angle)
     _fill_ellipse(big, hub, 0.0, rim_color)
     if occluder:
@@ -106,11 +110,12 @@ def render_wheel(rng: np.random.Generator, size: int = 96, axis_ratio: float | N
         length = 1.4 * size
         thick = int(max(2, rng.uniform(0.04, 0.12) * size * _SS))
         ox, oy = cx + float(rng.uniform(-0.3, 0.3)) * a, cy + float(rng.uniform(-0.3, 0.3)) * a
-        p0 = (int((ox - length * math.cos(t0)) * _SS), int((oy - length * math.sin(t0)) * _SS))
-        p1 = (int((ox + length * math.cos(t0) * 0.3) * _SS),
-              int((oy + length * math.sin(t0) * 0.3) * _SS))
+        p0, p1 = rescale_pixel_coords(
+            [[ox - length * math.cos(t0), oy - length * math.sin(t0)],
+             [ox + length * math.cos(t0) * 0.3, oy + length * math.sin(t0) * 0.3]],
+            _SS, _SS).round().astype(int)
         color = tuple(float(c) for c in rng.uniform(20, 220, size=3))
-        cv2.line(big, p0, p1, color, thick, cv2.LINE_AA)
+        cv2.line(big, tuple(p0), tuple(p1), color, thick, cv2.LINE_AA)
     img = cv2.resize(big, (w, h), interpolation=cv2.INTER_AREA)
     if blur_px >= 1.0:
         k = int(round(blur_px))

@@ -24,6 +24,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from cyclist_state_ros.core.camera import rescale_pixel_coords
 from cyclist_state_ros.core.types import WHEEL_FRONT, WHEEL_REAR, WHEEL_UNKNOWN, WheelDetection
 from cyclist_state_ros.core.wheel_model import (STRIDE, WheelNet, WheelNetConfig, split_outputs)
 
@@ -116,21 +117,6 @@ def resize_for_model(image: np.ndarray, width: int, height: int) -> np.ndarray:
     shrink = width < image.shape[1]
     return cv2.resize(image, (width, height),
                       interpolation=cv2.INTER_AREA if shrink else cv2.INTER_LINEAR)
-
-
-def rescale_pixel_coords(coords: np.ndarray, scale_x: float, scale_y: float,
-                         origin_x: float = 0.0, origin_y: float = 0.0) -> np.ndarray:
-    """Pixel-index coordinates (pixel i's centre at i: the ground truth's and cv2 drawing's
-    convention) of image A -> those of image B, where B's continuous coordinates (pixel i spans
-    [i, i + 1): cv2.resize's convention) are (A's - origin) * scale. coords: (..., 2k) as x, y pairs.
-    Scaling index coordinates directly would shift them by (scale - 1) / 2 px."""
-    coords = np.asarray(coords, dtype=float)
-    if coords.shape[-1] % 2:
-        raise ValueError(f'coords must hold x, y pairs in the last axis, got shape {coords.shape}')
-    reps = coords.shape[-1] // 2
-    scale = np.tile([scale_x, scale_y], reps)
-    origin = np.tile([origin_x, origin_y], reps)
-    return (coords + 0.5 - origin) * scale - 0.5
 
 
 def pad_to_multiple(image: np.ndarray, multiple: int) -> np.ndarray:

@@ -21,6 +21,7 @@ import numpy as np
 from cyclist_state_ros.core.types import (CollisionWarning, CyclistState, Ellipse,
                                           LEVEL_CRITICAL, LEVEL_NONE, WheelDetection,
                                           WheelEllipse)
+from cyclist_state_ros.core.camera import rescale_pixel_coords
 from cyclist_state_ros.core.ellipse import ellipse_bounding_box
 from cyclist_state_ros.data import tdcb
 from cyclist_state_ros.data.groundtruth import (FrameTruth, SequenceTruth, ground_truth_path,
@@ -59,8 +60,9 @@ def frame_stamp_ns(sequence: str, frame: int, fps: float) -> int:
 
 def scale_ellipse(ellipse: Ellipse, s: float) -> Ellipse:
     """The ellipse in an image resampled by factor s (pixel centres stay pixel centres)."""
-    return Ellipse((ellipse.center_x + 0.5) * s - 0.5, (ellipse.center_y + 0.5) * s - 0.5,
-                   ellipse.semi_major * s, ellipse.semi_minor * s, ellipse.angle)
+    cx, cy = rescale_pixel_coords([ellipse.center_x, ellipse.center_y], s, s)
+    return Ellipse(float(cx), float(cy), ellipse.semi_major * s, ellipse.semi_minor * s,
+                   ellipse.angle)
 
 
 def truth_wheels(frame: FrameTruth, scale: float) -> tuple[list[WheelDetection],

@@ -22,7 +22,8 @@ import cv2
 import numpy as np
 
 from cyclist_state_ros.core.ellipse import ellipse_bounding_box
-from cyclist_state_ros.core.wheel_detector import rescale_pixel_coords, resize_for_model
+from cyclist_state_ros.core.camera import rescale_pixel_coords
+from cyclist_state_ros.core.wheel_detector import resize_for_model
 from cyclist_state_ros.data.groundtruth import read_ground_truth
 from cyclist_state_ros.training.wheel_targets import CropLabels
 

@@ -33,7 +33,7 @@ import cv2
 import numpy as np
 from tqdm import tqdm
 
-from cyclist_state_ros.core.ellipse_fit import (EllipseFitParams, detect_ellipses,
+from cyclist_state_ros.core.ellipse_fit import (EllipseFitParams, _to_ellipse, detect_ellipses,
                                                 fit_wheel_ellipse, to_gray)
 from cyclist_state_ros.core.ellipse_metrics import (DEFAULT_OVERLAP, DetectionEvaluation,
                                                     DetectionScore, gt_file_name, read_gt_file)
@@ -197,7 +197,7 @@ def _renderer_crops(rng: np.random.Generator, count: int, synth_root: Path | Non
 
 
 def _crop_like_ours(gray: np.ndarray, box, params: EllipseFitParams):
-    """The crop our box mode works on (box + margin, resized); (crop, x0, y0, scale)."""
+    """The crop our box mode works on (box + margin, resized); (crop, x0, y0, sx, sy)."""
     x_min, y_min, x_max, y_max = box
     bw, bh = x_max - x_min, y_max - y_min
     mx, my = params.box_margin * bw, params.box_margin * bh
@@ -210,7 +210,7 @@ def _crop_like_ours(gray: np.ndarray, box, params: EllipseFitParams):
     crop = cv2.resize(crop, (max(4, round(crop.shape[1] * scale)),
                              max(4, round(crop.shape[0] * scale))),
                       interpolation=cv2.INTER_AREA if scale < 1 else cv2.INTER_LINEAR)
-    return crop, cx0, cy0, crop.shape[1] / (cx1 - cx0)
+    return crop, cx0, cy0, crop.shape[1] / (cx1 - cx0), crop.shape[0] / (cy1 - cy0)
 
 
 def bench_synthetic(source: str, count: int, seed: int, synth_root: Path | None,
@@ -242,7 +242,7 @@ def bench_synthetic(source: str, count: int, seed: int, synth_root: Path | None,
         evaluations['ours'].add_image([fitted.ellipse] if fitted else [], [truth])
         for bucket in crop_buckets:
             buckets[bucket]['ours'].add_image([fitted.ellipse] if fitted else [], [truth])
-        crop, x0, y0, scale = _crop_like_ours(gray, box, params)
+        crop, x0, y0, sx, sy = _crop_like_ours(gray, box, params)
         for name in ('cv_findEllipses', 'cv_EdgeDrawing'):
             start, start_cpu = time.perf_counter(), time.thread_time()
             found = FULL[name](crop)
@@ -251,8 +251,9 @@ def bench_synthetic(source: str, count: int, seed: int, synth_root: Path | None,
             best = []
             if found:
                 e = found[0][0]
-                best = [Ellipse(e.center_x / scale + x0, e.center_y / scale + y0,
-                                e.semi_major / scale, e.semi_minor / scale, e.angle)]
+                # Back to the image's pixels as our fitter maps its own (ellipse_fit._to_ellipse).
+                best = [_to_ellipse(np.array([e.center_x, e.center_y, e.semi_major, e.semi_minor,
+                                              e.angle]), sx, sy, (x0, y0))]
             evaluations[name].add_image(best, [truth])
             for bucket in crop_buckets:
                 buckets[bucket][name].add_image(best, [truth])
