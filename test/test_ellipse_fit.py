@@ -466,7 +466,9 @@ def test_edge_on_tyre_with_tread_is_fitted_to_its_band(heading, lean, monkeypatc
     fitted = fit_wheel_ellipse(image, box)
     assert fitted is not None
     assert ellipse_overlap(fitted.ellipse, truth) > 0.85
-    assert fitted.ellipse.semi_major == pytest.approx(truth.semi_major, abs=1.0)
+    # Its ends are the tube's round caps: within 0.45 px (0.25-0.6 px short when an end pixel
+    # off the axis was taken to lie at the cap's apex).
+    assert fitted.ellipse.semi_major == pytest.approx(truth.semi_major, abs=0.45)
     assert fitted.ellipse.angle == pytest.approx(truth.angle, abs=0.01)  # the lean's tilt
     monkeypatch.setattr(ellipse_fit, '_fit_tyre_outline', lambda row, e: row)
     plain = fit_wheel_ellipse(image, box)

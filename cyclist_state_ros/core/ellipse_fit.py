@@ -1174,8 +1174,12 @@ def _outline_terms(p: np.ndarray, pts: np.ndarray, unit: np.ndarray, polarity: f
     along = polarity * su * (unit[:, 0] * c + unit[:, 1] * s)
     at_tip = ((np.abs(u) >= (1.0 - OUTLINE_TIP_REACH) * ac) & (np.abs(v) <= bc + t + OUTLINE_TOL)
               & (along >= OUTLINE_MIN_ALIGNMENT))
-    tip = np.abs(u) - (ac + t)
-    tip_jac = np.stack([-su * c, -su * s, -ones, 0.0 * ones, su * v, -ones], axis=1)
+    # An end is the round cap of radius t about the tube-centre ellipse's tip: a pixel off the
+    # axis by v meets it sqrt(t^2 - v^2) beyond a_c, not t (which pulled the ends in).
+    cap = np.sqrt(np.maximum(t * t - np.minimum(v * v, 0.9 * t * t), 1e-12))
+    tip = np.abs(u) - (ac + cap)
+    tip_jac = np.stack([-su * c + v * s / cap, -su * s - v * c / cap, -ones, 0.0 * ones,
+                        su * v - u * v / cap, -t / cap], axis=1)
     return _OutlineTerms(side, side_jac, alignment, agrees, tip, tip_jac, at_tip)
 
 
