@@ -545,7 +545,8 @@ def test_fitted_centres_are_unbiased_where_the_crop_is_resized(semi_major):
     for _ in range(16):
         size = int(4 * semi_major)
         cx, cy = size / 2 + rng.uniform(-2, 2), size / 2 + rng.uniform(-2, 2)
-        truth = Ellipse(cx, cy, semi_major, 0.6 * semi_major, math.radians(90 + rng.uniform(-20, 20)))
+        truth = Ellipse(cx, cy, semi_major, 0.6 * semi_major,
+                        math.radians(90 + rng.uniform(-20, 20)))
         image = _drawn_disc((cx, cy), (semi_major, 0.6 * semi_major), math.degrees(truth.angle),
                             size)
         x0, y0, x1, y1 = (cx - semi_major, cy - semi_major, cx + semi_major, cy + semi_major)

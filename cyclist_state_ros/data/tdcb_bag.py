@@ -18,10 +18,10 @@ from typing import Callable
 
 import numpy as np
 
+from cyclist_state_ros.core.camera import rescale_pixel_coords
 from cyclist_state_ros.core.types import (CollisionWarning, CyclistState, Ellipse,
                                           LEVEL_CRITICAL, LEVEL_NONE, WheelDetection,
                                           WheelEllipse)
-from cyclist_state_ros.core.camera import rescale_pixel_coords
 from cyclist_state_ros.core.ellipse import ellipse_bounding_box
 from cyclist_state_ros.data import tdcb
 from cyclist_state_ros.data.groundtruth import (FrameTruth, SequenceTruth, ground_truth_path,
