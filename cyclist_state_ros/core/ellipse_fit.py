@@ -1494,6 +1494,41 @@ def _work_scale(box_width: float, box_height: float, work_size: int) -> float:
     return scale
 
 
+@dataclass
+class BoxCrop:
+    """The image a box is fitted on: the box plus box_margin, resized by (sx, sy) so the box's
+    longer side is about work_size px; frame pixel (x, y) is crop pixel
+    rescale_pixel_coords((x, y), sx, sy, x0, y0)."""
+
+    crop: np.ndarray
+    x0: int
+    y0: int
+    sx: float
+    sy: float
+
+
+def box_crop(gray: np.ndarray, box: tuple[float, float, float, float],
+             params: EllipseFitParams) -> BoxCrop | None:
+    """The crop box mode works on (None when the box leaves < 4 px of the image); benchmarks
+    that run other detectors on the same pixels use it too."""
+    x_min, y_min, x_max, y_max = box
+    bw, bh = x_max - x_min, y_max - y_min
+    h, w = gray.shape
+    mx, my = params.box_margin * bw, params.box_margin * bh
+    cx0, cy0 = max(0, int(math.floor(x_min - mx))), max(0, int(math.floor(y_min - my)))
+    cx1, cy1 = min(w, int(math.ceil(x_max + mx))), min(h, int(math.ceil(y_max + my)))
+    if cx1 - cx0 < 4 or cy1 - cy0 < 4:
+        return None
+    crop = gray[cy0:cy1, cx0:cx1]
+    # Never make the crop absurdly large.
+    scale = min(_work_scale(bw, bh, params.work_size), 2048.0 / max(crop.shape))
+    if abs(scale - 1.0) > 1e-3:
+        interp = cv2.INTER_AREA if scale < 1.0 else cv2.INTER_LINEAR
+        crop = cv2.resize(crop, (max(4, round(crop.shape[1] * scale)),
+                                 max(4, round(crop.shape[0] * scale))), interpolation=interp)
+    return BoxCrop(crop, cx0, cy0, crop.shape[1] / (cx1 - cx0), crop.shape[0] / (cy1 - cy0))
+
+
 def fit_wheel_ellipse_detailed(image: np.ndarray, box, params: EllipseFitParams | None = None,
                                encoding: str | None = None) -> BoxFit:
     """The wheel's tyre ellipse in one box, or None with the reason (see module docstring).
@@ -1511,22 +1546,10 @@ def fit_wheel_ellipse_detailed(image: np.ndarray, box, params: EllipseFitParams 
     bw, bh = x_max - x_min, y_max - y_min
     if bw < 2 or bh < 2:
         return BoxFit(None, f'box {bw:.1f} x {bh:.1f} px is too small to hold a wheel')
-    h, w = gray.shape
-    mx, my = params.box_margin * bw, params.box_margin * bh
-    cx0, cy0 = max(0, int(math.floor(x_min - mx))), max(0, int(math.floor(y_min - my)))
-    cx1, cy1 = min(w, int(math.ceil(x_max + mx))), min(h, int(math.ceil(y_max + my)))
-    if cx1 - cx0 < 4 or cy1 - cy0 < 4:
+    work = box_crop(gray, (x_min, y_min, x_max, y_max), params)
+    if work is None:
         return BoxFit(None, 'box is outside the image (or leaves < 4 px of it)')
-    crop = gray[cy0:cy1, cx0:cx1]
-    # Resize so the box's longer side is about work_size px; never make the crop absurdly large.
-    scale = _work_scale(bw, bh, params.work_size)
-    scale = min(scale, 2048.0 / max(crop.shape))
-    if abs(scale - 1.0) > 1e-3:
-        interp = cv2.INTER_AREA if scale < 1.0 else cv2.INTER_LINEAR
-        crop = cv2.resize(crop, (max(4, round(crop.shape[1] * scale)),
-                                 max(4, round(crop.shape[0] * scale))), interpolation=interp)
-    sx = crop.shape[1] / (cx1 - cx0)
-    sy = crop.shape[0] / (cy1 - cy0)
+    crop, cx0, cy0, sx, sy = work.crop, work.x0, work.y0, work.sx, work.sy
     scale = 0.5 * (sx + sy)
     e = _edges(crop, params)
     min_minor = max(2.0, 0.5 * params.min_axis_ratio * params.work_size)

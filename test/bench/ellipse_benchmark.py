@@ -33,8 +33,8 @@ import cv2
 import numpy as np
 from tqdm import tqdm
 
-from cyclist_state_ros.core.ellipse_fit import (EllipseFitParams, _to_ellipse, detect_ellipses,
-                                                fit_wheel_ellipse, to_gray)
+from cyclist_state_ros.core.ellipse_fit import (EllipseFitParams, _to_ellipse, box_crop,
+                                                detect_ellipses, fit_wheel_ellipse, to_gray)
 from cyclist_state_ros.core.ellipse_metrics import (DEFAULT_OVERLAP, DetectionEvaluation,
                                                     DetectionScore, gt_file_name, read_gt_file)
 from cyclist_state_ros.core.types import Ellipse
@@ -196,23 +196,6 @@ def _renderer_crops(rng: np.random.Generator, count: int, synth_root: Path | Non
                     return
 
 
-def _crop_like_ours(gray: np.ndarray, box, params: EllipseFitParams):
-    """The crop our box mode works on (box + margin, resized); (crop, x0, y0, sx, sy)."""
-    x_min, y_min, x_max, y_max = box
-    bw, bh = x_max - x_min, y_max - y_min
-    mx, my = params.box_margin * bw, params.box_margin * bh
-    h, w = gray.shape
-    cx0, cy0 = max(0, int(math.floor(x_min - mx))), max(0, int(math.floor(y_min - my)))
-    cx1, cy1 = min(w, int(math.ceil(x_max + mx))), min(h, int(math.ceil(y_max + my)))
-    crop = gray[cy0:cy1, cx0:cx1]
-    from cyclist_state_ros.core.ellipse_fit import _work_scale
-    scale = _work_scale(bw, bh, params.work_size)
-    crop = cv2.resize(crop, (max(4, round(crop.shape[1] * scale)),
-                             max(4, round(crop.shape[0] * scale))),
-                      interpolation=cv2.INTER_AREA if scale < 1 else cv2.INTER_LINEAR)
-    return crop, cx0, cy0, crop.shape[1] / (cx1 - cx0), crop.shape[0] / (cy1 - cy0)
-
-
 def bench_synthetic(source: str, count: int, seed: int, synth_root: Path | None,
                     min_visible: float = 0.5, min_axis_ratio: float = 0.1,
                     sequences: str = '*') -> dict:
@@ -242,10 +225,11 @@ def bench_synthetic(source: str, count: int, seed: int, synth_root: Path | None,
         evaluations['ours'].add_image([fitted.ellipse] if fitted else [], [truth])
         for bucket in crop_buckets:
             buckets[bucket]['ours'].add_image([fitted.ellipse] if fitted else [], [truth])
-        crop, x0, y0, sx, sy = _crop_like_ours(gray, box, params)
+        # OpenCV's detectors see the very pixels our box mode fits on.
+        work = box_crop(gray, box, params)
         for name in ('cv_findEllipses', 'cv_EdgeDrawing'):
             start, start_cpu = time.perf_counter(), time.thread_time()
-            found = FULL[name](crop)
+            found = FULL[name](work.crop) if work is not None else []
             times[name].append(1000.0 * (time.perf_counter() - start))
             cpu[name].append(1000.0 * (time.thread_time() - start_cpu))
             best = []
@@ -253,7 +237,7 @@ def bench_synthetic(source: str, count: int, seed: int, synth_root: Path | None,
                 e = found[0][0]
                 # Back to the image's pixels as our fitter maps its own (ellipse_fit._to_ellipse).
                 best = [_to_ellipse(np.array([e.center_x, e.center_y, e.semi_major, e.semi_minor,
-                                              e.angle]), sx, sy, (x0, y0))]
+                                              e.angle]), work.sx, work.sy, (work.x0, work.y0))]
             evaluations[name].add_image(best, [truth])
             for bucket in crop_buckets:
                 buckets[bucket][name].add_image(best, [truth])
