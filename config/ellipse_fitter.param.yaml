@@ -22,3 +22,4 @@
       work_size: 96                    # box longer side resized to this (px) [32, 512]
       box_margin: 0.2                  # fraction of the box added on each side [0, 1]
       max_arcs_per_quadrant: 3         # longest arcs per quadrant class (per frame) combined [1, 16]
+      box_fallback_max_ratio: 0.35     # an unfitted box >= 16 px tall narrower than this (w / h) is reported as its inscribed ellipse, support 0 (0: never) [0, 1]

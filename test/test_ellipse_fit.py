@@ -5,9 +5,10 @@ import cv2
 import numpy as np
 import pytest
 
-from cyclist_state_ros.core.ellipse_fit import (EllipseFitParams, detect_ellipses,
-                                                fit_wheel_ellipse, fit_wheel_ellipse_detailed,
-                                                fit_wheel_ellipses, to_gray)
+from cyclist_state_ros.core.ellipse_fit import (EllipseFitParams, box_outline_ellipse,
+                                                detect_ellipses, fit_wheel_ellipse,
+                                                fit_wheel_ellipse_detailed, fit_wheel_ellipses,
+                                                to_gray)
 from cyclist_state_ros.core.ellipse_metrics import ellipse_overlap, read_gt_file
 from cyclist_state_ros.core.ellipse_synth import render_wheel
 from cyclist_state_ros.core.types import Ellipse, WheelDetection
@@ -115,6 +116,27 @@ def test_bad_boxes_and_images():
         fit_wheel_ellipse(np.zeros((10, 10), np.float32), (0, 0, 5, 5))
     with pytest.raises(ValueError, match='encoding'):
         fit_wheel_ellipse(np.zeros((10, 10), np.uint8), (0, 0, 5, 5), encoding='bgr8')
+
+
+def test_a_thin_box_no_ellipse_fits_is_reported_as_its_inscribed_ellipse():
+    uniform = np.full((200, 200), 128, np.uint8)  # no edge anywhere: nothing can be fitted
+    thin = WheelDetection(40.0, 30.0, 52.0, 90.0, 0.9, wheel=1, cyclist_index=2)
+    out = fit_wheel_ellipses(uniform, [WheelDetection(100.0, 100.0, 160.0, 160.0, 0.9),
+                                       WheelDetection(10.0, 10.0, 12.0, 22.0, 0.9),  # < 16 px
+                                       thin])
+    assert len(out) == 1
+    boxed = out[0]
+    assert boxed.from_box and boxed.support == 0.0 and math.isnan(boxed.residual)
+    assert (boxed.detection_index, boxed.wheel, boxed.cyclist_index) == (2, 1, 2)
+    e = boxed.ellipse
+    assert (e.center_x, e.center_y, e.semi_major, e.semi_minor) == (46.0, 60.0, 30.0, 6.0)
+    assert e.angle == pytest.approx(math.pi / 2)
+    assert fit_wheel_ellipses(uniform, [thin], EllipseFitParams(box_fallback_max_ratio=0.0)) == []
+    assert box_outline_ellipse((40.0, 30.0, 70.0, 90.0)) is None  # w / h 0.5: not edge-on
+    # A box the fitter can fit keeps its fit.
+    w = wheel(4, size=80, axis_ratio=0.2, blur_px=0, occluder=False)
+    fitted = fit_wheel_ellipses(w.image, [w.box])
+    assert len(fitted) == 1 and not fitted[0].from_box and fitted[0].support > 0.4
 
 
 def test_several_boxes_keep_their_index():

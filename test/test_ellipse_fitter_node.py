@@ -1,5 +1,6 @@
 """The ellipse_fitter node over real DDS (its own process): image + wheel boxes matched by stamp ->
 WheelEllipseArray with the image's header, overlay on request, bad inputs skipped and counted."""
+import math
 import os
 import subprocess
 import sys
@@ -15,7 +16,7 @@ from cyclist_state_msgs.msg import WheelEllipseArray, WheelDetectionArray
 from cyclist_state_ros import conversions
 from cyclist_state_ros.core.ellipse_metrics import ellipse_overlap
 from cyclist_state_ros.core.ellipse_synth import render_wheel
-from cyclist_state_ros.core.types import WheelDetection, WHEEL_REAR
+from cyclist_state_ros.core.types import WheelDetection, WHEEL_FRONT, WHEEL_REAR
 from cyclist_state_ros.nodes.common import array_to_image_msg, image_qos, result_qos
 
 sys.path.insert(0, str(Path(__file__).resolve().parent / 'helpers'))
@@ -115,6 +116,18 @@ def test_node_fits_matched_pairs_and_survives_bad_input():
             wheels_pub.publish(conversions.detections_to_msg(good, w, h, boxes[:1]))
             assert probe.spin_until(lambda: len(received) == 4, 30, check=alive)
             assert received[-1].header.stamp == good.stamp
+
+            # A thin box nothing fits in (an edge-on wheel on a blank image): its inscribed
+            # ellipse, flagged by support 0 and a NaN residual.
+            thin = conversions.make_header(11_000_000_000, 'camera_optical')
+            image_pub.publish(array_to_image_msg(np.full_like(wheel.image, 128), thin))
+            wheels_pub.publish(conversions.detections_to_msg(
+                thin, w, h, [WheelDetection(20, 10, 30, 60, 0.7, wheel=WHEEL_FRONT)]))
+            assert probe.spin_until(lambda: len(received) == 5, 30, check=alive)
+            boxed = conversions.msg_to_ellipses(received[-1])
+            assert len(boxed) == 1 and boxed[0].from_box and math.isnan(boxed[0].residual)
+            assert (boxed[0].ellipse.semi_major, boxed[0].ellipse.semi_minor) == (25.0, 5.0)
+            assert boxed[0].wheel == WHEEL_FRONT
             assert node.poll() is None
     finally:
         node.terminate()

@@ -291,3 +291,17 @@ def test_camera_mounting_is_cached_read_only_and_per_camera():
     np.testing.assert_allclose(turned.rotation_base_from_optical, rz @ cached, atol=1e-12)
     np.testing.assert_allclose(turned.position, cam.position + [1.0, 0.0, 0.0])
     assert cam.rotation_base_from_optical is cached
+
+
+def test_a_box_ellipse_is_trusted_less_and_says_nothing_of_the_lean():
+    e = wheel(15.0, 3.0, 1.4)
+    both = wheels_on_ground([e, e], CAM, EXACT, from_box=np.array([False, True]))
+    assert both.valid.all()
+    fitted, boxed = np.trace(both.cov[0]), np.trace(both.cov[1])
+    assert boxed > 4.0 * fitted  # 3.5 px against 1 px of noise
+    assert np.isfinite(both.tilt_sigma[0]) and np.isnan(both.tilt_sigma[1])
+    assert both.ratio_sigma[1] > both.ratio_sigma[0]
+    alone = wheels_on_ground([e], CAM, EXACT)
+    assert np.allclose(alone.cov[0], both.cov[0]) and np.allclose(alone.xy[0], both.xy[0])
+    with pytest.raises(ValueError, match='from_box has 1 entries for 2 ellipses'):
+        wheels_on_ground([e, e], CAM, EXACT, from_box=np.array([True]))

@@ -83,6 +83,8 @@ _STRAIGHTNESS_MIN = 0.04          # convexity |offset| / box area below this: a 
 # not the tyre the box was drawn around (frame, rider's leg, shadow); 1.2 still lets a box cut off
 # a sixth of the wheel. Renderer crops: F 0.805 without the cap, 0.815 with 1.2, 0.819 with 1.15.
 MAX_BOX_OVERSHOOT = 1.2
+# Box mode: the smallest wheel box the issue asks for (px tall); box_outline_ellipse's floor.
+MIN_WHEEL_BOX_PX = 16.0
 # After refinement the box-mode score is support x IoU / (1 + RESIDUAL_WEIGHT x RMS residual in
 # working px): of two candidates backed alike, the one lying tighter on its edges wins (a tyre
 # contour, not a blurred mix of tyre, rim and leg edges). Renderer crops of synth seeds 200 and
@@ -193,6 +195,10 @@ class EllipseFitParams:
     max_arcs_per_quadrant: int = 3
     """Box mode: only the longest arcs of each quadrant class (in each of the two frames) are
     combined."""
+    box_fallback_max_ratio: float = 0.35
+    """Box mode: a box at least MIN_WHEEL_BOX_PX tall and narrower than this (width / height)
+    that no ellipse fits is reported as its inscribed ellipse with support 0 (an edge-on
+    wheel's band often has no edge along most of it); 0: never."""
 
     RANGES = {
         'canny_percentile': (50.0, 99.0),
@@ -205,6 +211,7 @@ class EllipseFitParams:
         'work_size': (32, 512),
         'box_margin': (0.0, 1.0),
         'max_arcs_per_quadrant': (1, 16),
+        'box_fallback_max_ratio': (0.0, 1.0),
     }
 
     def __post_init__(self) -> None:
@@ -247,6 +254,8 @@ _PARAM_DOCS = {
     'work_size': 'box mode: crop longer side resized to this many px (small crops upscaled)',
     'box_margin': 'box mode: fraction of the box size added on each side',
     'max_arcs_per_quadrant': 'box mode: the longest arcs per quadrant class (per frame) combined',
+    'box_fallback_max_ratio': 'box mode: an unfitted box narrower than this (w / h) is reported '
+                              'as its inscribed ellipse, support 0 (0: never)',
 }
 
 
@@ -1644,13 +1653,30 @@ def fit_wheel_ellipse(image: np.ndarray, box, params: EllipseFitParams | None = 
     return fit_wheel_ellipse_detailed(image, box, params, encoding).ellipse
 
 
+def box_outline_ellipse(box, params: EllipseFitParams | None = None) -> WheelEllipse | None:
+    """For a thin box no ellipse fits (an edge-on wheel): its inscribed upright ellipse, with
+    support 0 and residual NaN, or None (a wider or shorter box, or box_fallback_max_ratio 0).
+    The predictor takes such an ellipse with box_ellipse_noise_px and no lean cue."""
+    params = params or EllipseFitParams()
+    x_min, y_min, x_max, y_max = _box_tuple(box)
+    width, height = x_max - x_min, y_max - y_min
+    if not (height >= MIN_WHEEL_BOX_PX and 0.0 < width < params.box_fallback_max_ratio * height):
+        return None
+    labelled = isinstance(box, WheelDetection)
+    ellipse = Ellipse(0.5 * (x_min + x_max), 0.5 * (y_min + y_max), 0.5 * height, 0.5 * width,
+                      0.5 * math.pi)
+    return WheelEllipse(ellipse, 0.0, math.nan, wheel=box.wheel if labelled else 0,
+                        cyclist_index=box.cyclist_index if labelled else -1)
+
+
 def fit_wheel_ellipses(image: np.ndarray, boxes: Sequence, params: EllipseFitParams | None = None,
                        encoding: str | None = None) -> list[WheelEllipse]:
-    """One ellipse per box where a good one exists; detection_index says which box."""
+    """One ellipse per box where a good one exists, or a thin box's box_outline_ellipse;
+    detection_index says which box."""
     gray = to_gray(image, encoding)
     out = []
     for index, box in enumerate(boxes):
-        fitted = fit_wheel_ellipse(gray, box, params)
+        fitted = fit_wheel_ellipse(gray, box, params) or box_outline_ellipse(box, params)
         if fitted is not None:
             fitted.detection_index = index
             out.append(fitted)

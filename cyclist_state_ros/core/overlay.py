@@ -21,6 +21,7 @@ LEVEL_COLORS = {LEVEL_NONE: (0, 200, 0), LEVEL_CAUTION: (0, 220, 255),
                 LEVEL_WARNING: (0, 140, 255), LEVEL_CRITICAL: (0, 0, 255)}
 BOX_COLOR = (160, 160, 160)
 ELLIPSE_COLOR = (255, 255, 0)
+BOX_ELLIPSE_COLOR = (255, 0, 255)  # magenta: a box's inscribed ellipse (no edge backs it)
 _SHIFT = 4  # cv2 fixed-point bits: coordinates in 1/16 px
 # Path points nearer the camera plane than this project arbitrarily far off the image.
 MIN_DEPTH_M = 0.5
@@ -69,13 +70,15 @@ def draw_label(canvas: np.ndarray, text: str, x: float, y: float,
 
 def draw_wheels(image: np.ndarray, boxes: Sequence[WheelDetection],
                 ellipses: Sequence[WheelEllipse]) -> np.ndarray:
-    """Wheel boxes (grey) and their fitted ellipses (cyan) over a copy of the image."""
+    """Wheel boxes (grey) and their fitted ellipses (cyan; a box's inscribed one, support 0,
+    magenta) over a copy of the image."""
     canvas = to_bgr_canvas(image)
     thickness = line_thickness(canvas)
     for box in boxes:
         draw_box(canvas, box, BOX_COLOR, thickness)
     for fitted in ellipses:
-        draw_ellipse(canvas, fitted.ellipse, ELLIPSE_COLOR, thickness)
+        draw_ellipse(canvas, fitted.ellipse,
+                     BOX_ELLIPSE_COLOR if fitted.from_box else ELLIPSE_COLOR, thickness)
     return canvas
 
 

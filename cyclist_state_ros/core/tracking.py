@@ -23,7 +23,7 @@ from cyclist_state_ros.core.cyclist_association import (CONFIRMED, CyclistMeasur
                                                         PairingParams, TrackLife, TrackLifeParams,
                                                         associate, circular_mean, pair_wheels)
 from cyclist_state_ros.core.types import (CyclistState, Ellipse, WHEEL_FRONT, WHEEL_REAR,
-                                          WHEEL_UNKNOWN)
+                                          WHEEL_UNKNOWN, WheelEllipse)
 from cyclist_state_ros.core.wheel_geometry import (WheelGeometryParams, heading_candidates,
                                                    lean_from_tilt, wheels_on_ground, wrap_angle)
 
@@ -981,11 +981,20 @@ def _slope(history, window: int, min_span_s: float) -> tuple[float, float]:
 
 @dataclass
 class FrameInput:
-    """One frame's wheel ellipses with the optional front/rear labels and detector groups."""
+    """One frame's wheel ellipses with the optional front/rear labels, detector groups and
+    which of them are detection boxes' inscribed ellipses (WheelEllipse.from_box)."""
 
     ellipses: list[Ellipse]
     labels: np.ndarray | None = None
     groups: np.ndarray | None = None
+    from_box: np.ndarray | None = None
+
+    @classmethod
+    def from_wheels(cls, wheels: list[WheelEllipse]) -> 'FrameInput':
+        """What the ellipse fitter publishes, as the tracker takes it."""
+        return cls([w.ellipse for w in wheels], np.array([w.wheel for w in wheels], int),
+                   np.array([w.cyclist_index for w in wheels], int),
+                   np.array([w.from_box for w in wheels], bool))
 
 
 @dataclass
@@ -1037,7 +1046,7 @@ class CyclistTracker:
                 track.filter.predict(dt)
         self.last_time = time
 
-        wheels = wheels_on_ground(frame.ellipses, camera, self.params.geometry)
+        wheels = wheels_on_ground(frame.ellipses, camera, self.params.geometry, frame.from_box)
         rejected = [f'ellipse {i}: {r}' for i, r in enumerate(wheels.reason) if r]
         measurements = pair_wheels(wheels, frame.labels, frame.groups, self.params.pairing)
 

@@ -62,7 +62,9 @@ class WheelDetection:
 
 @dataclass
 class WheelEllipse:
-    """A fitted wheel ellipse (the tyre's outer contour) and how well the image supports it."""
+    """A fitted wheel ellipse (the tyre's outer contour) and how well the image supports it.
+    support 0 (from_box): no edge backs it, it is the detection box's inscribed ellipse, for an
+    edge-on wheel the fitter could not fit (ellipse_fit.box_outline_ellipse); residual is NaN."""
 
     ellipse: Ellipse
     support: float
@@ -70,6 +72,10 @@ class WheelEllipse:
     detection_index: int = -1
     wheel: int = WHEEL_UNKNOWN
     cyclist_index: int = -1  # the detection's group (one cyclist's wheels), -1 unknown
+
+    @property
+    def from_box(self) -> bool:
+        return self.support <= 0.0
 
 
 @dataclass

@@ -42,6 +42,11 @@ class WheelGeometryParams:
     wheel_diameter_max: float = 0.74
     # Std of each fitted ellipse parameter (centre, semi-axes), px. 0.1-10.
     ellipse_noise_px: float = 1.0
+    # The same for an ellipse inscribed in a detection box (support 0: an edge-on wheel the
+    # fitter could not fit; its tilt says nothing of the lean), px. 0.1-20. The shipped
+    # detector's thin boxes (w/h < 0.35) on the validation split: their bottom edge and half
+    # height are off by 3.7 px (robust std at 2048 px; the centre across 1.5 px).
+    box_ellipse_noise_px: float = 3.5
     # Std of the camera pitch relative to the road (vehicle pitching, road slope), rad. 0-0.05.
     pitch_sigma: float = 0.001
     # Extra ground-point std for model error (flat road assumption, tangent-point offset), m. 0-1.
@@ -63,7 +68,8 @@ class WheelGeometryParams:
         if not 0.1 < self.wheel_diameter_min <= self.wheel_diameter_max:
             raise ValueError('wheel diameter prior must satisfy 0.1 < min <= max, got '
                              f'{self.wheel_diameter_min}..{self.wheel_diameter_max}')
-        for name in ('ellipse_noise_px', 'max_range', 'min_semi_major_px'):
+        for name in ('ellipse_noise_px', 'box_ellipse_noise_px', 'max_range',
+                     'min_semi_major_px'):
             if not getattr(self, name) > 0:
                 raise ValueError(f'{name} must be positive, got {getattr(self, name)}')
         if self.pitch_sigma < 0 or self.model_sigma < 0:
@@ -240,10 +246,18 @@ def _information_fuse(xa: np.ndarray, pa: np.ndarray, xb: np.ndarray,
 
 
 def wheels_on_ground(ellipses: list[Ellipse], camera: CameraModel,
-                     params: WheelGeometryParams = WheelGeometryParams()) -> WheelsOnGround:
-    """Ground points, covariances and heading cues of the wheels behind the ellipses."""
+                     params: WheelGeometryParams = WheelGeometryParams(),
+                     from_box: np.ndarray | None = None) -> WheelsOnGround:
+    """Ground points, covariances and heading cues of the wheels behind the ellipses.
+
+    from_box: (N,) bool, True where the ellipse is a detection box's inscribed one (pixel noise
+    box_ellipse_noise_px, no lean cue)."""
     e = _ellipse_arrays(ellipses)
     n = len(e)
+    boxed = (np.zeros(n, dtype=bool) if from_box is None
+             else np.asarray(from_box, dtype=bool).reshape(-1))
+    if len(boxed) != n:
+        raise ValueError(f'from_box has {len(boxed)} entries for {n} ellipses')
     reason = [''] * n
     finite = np.all(np.isfinite(e), axis=1)
     for i in np.flatnonzero(~finite):
@@ -256,7 +270,7 @@ def wheels_on_ground(ellipses: list[Ellipse], camera: CameraModel,
     safe[small, 2:4] = 10.0
     ok = finite & ~small
 
-    sigma_px = params.ellipse_noise_px
+    sigma_px = np.where(boxed, params.box_ellipse_noise_px, params.ellipse_noise_px)
     # (a) ground contact of the lowest image point, Jacobian by finite differences (one call).
     lowest = _lowest_points(safe)
     step = 0.5
@@ -269,9 +283,9 @@ def wheels_on_ground(ellipses: list[Ellipse], camera: CameraModel,
     ok &= hit
     jac = np.stack([(gu - g0) / step, (gv - g0) / step], axis=-1)  # (N, 2 ground, 2 pixel)
     # Lowest point = centre + half height: both noisy; pitch shifts v by fy * pitch error.
-    var_u = 2.0 * sigma_px ** 2
-    var_v = 2.0 * sigma_px ** 2 + (camera.fy * params.pitch_sigma) ** 2
-    pix_cov = np.diag([var_u, var_v])
+    pix_cov = np.zeros((n, 2, 2))
+    pix_cov[:, 0, 0] = 2.0 * sigma_px ** 2
+    pix_cov[:, 1, 1] = 2.0 * sigma_px ** 2 + (camera.fy * params.pitch_sigma) ** 2
     contact_cov = jac @ pix_cov @ np.swapaxes(jac, 1, 2) + params.model_sigma ** 2 * np.eye(2)
 
     # (b) apparent size: pull the image ellipse back onto the plane perpendicular to the ray.
@@ -342,6 +356,7 @@ def wheels_on_ground(ellipses: list[Ellipse], camera: CameraModel,
     tilt = np.arctan(major_dir[:, 1] / np.where(np.abs(major_dir[:, 0]) < 1e-12, 1e-12,
                                                 major_dir[:, 0]))
     tilt_sigma = np.minimum(sigma_px / np.maximum(safe[:, 2] - safe[:, 3], 1e-6), math.pi)
+    tilt_sigma[boxed] = np.nan  # a box's inscribed ellipse is upright whatever the lean
     # A circle of normal n seen along d keeps its full-length diameter along n x d. With heading
     # psi and lean phi (+ left), n = cos(phi) (-sin psi, cos psi, 0) - sin(phi) z: the crosses of
     # x, y and -z with d, in the (m, m2) plane, give the tilt of any heading and lean. For an

@@ -276,20 +276,20 @@ def bag_sequence(bag: Path, source: str, noise_px: float, min_visible: float,
         if source == 'gt':
             wheels = [w for w in conversions.msg_to_ellipses(d[GT_ELLIPSES_TOPIC])
                       if w.support >= min_visible]  # support carries the visible fraction
-            ellipses = [noisy_ellipse(w.ellipse, noise_px, rng) for w in wheels]
-            labels = np.array([w.wheel for w in wheels], int)
-            groups = None  # as the synthetic truth feed: the predictor pairs the wheels itself
+            # As the synthetic truth feed: no groups, the predictor pairs the wheels itself.
+            frame = FrameInput([noisy_ellipse(w.ellipse, noise_px, rng) for w in wheels],
+                               np.array([w.wheel for w in wheels], int))
         else:
             if IMAGE_TOPIC not in d:
                 continue
-            ellipses, labels, groups = pipeline(d[IMAGE_TOPIC])
+            frame = pipeline(d[IMAGE_TOPIC])
         truth = conversions.msg_to_states(d[GT_STATES_TOPIC])
         for w in conversions.msg_to_warnings(d[GT_COLLISIONS_TOPIC]):
             if math.isfinite(w.time_to_collision) and w.level > 0:
                 collision_times.setdefault(w.cyclist_id, t + w.time_to_collision)
             else:
                 collision_times.setdefault(w.cyclist_id, None)
-        frames.append(EvalFrame(time=t, frame=FrameInput(ellipses, labels, groups),
+        frames.append(EvalFrame(time=t, frame=frame,
                                 ego_speed=speed, ego_yaw_rate=yaw_rate, ego_pose=pose,
                                 cyclists=[TrueCyclist(s.id, s.x, s.y, s.heading, s.speed)
                                           for s in truth]))
@@ -315,12 +315,10 @@ class _Pipeline:
         self.fit = fit_wheel_ellipses
         self.detector = WheelDetector(weights)  # None: the model shipped in the package
 
-    def __call__(self, image_msg) -> tuple[list[Ellipse], np.ndarray, np.ndarray]:
+    def __call__(self, image_msg) -> FrameInput:
         from cyclist_state_ros.nodes.common import image_msg_to_array
         image = image_msg_to_array(image_msg)
         encoding = 'mono8' if image.ndim == 2 else 'bgr8'
         detections = self.detector.detect(image, encoding)
-        fitted = self.fit(image, detections, encoding=encoding)
         # As the graph: labels and groups are the detections' (the fitter copies them).
-        return ([w.ellipse for w in fitted], np.array([w.wheel for w in fitted], int),
-                np.array([w.cyclist_index for w in fitted], int))
+        return FrameInput.from_wheels(self.fit(image, detections, encoding=encoding))

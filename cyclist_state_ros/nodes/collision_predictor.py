@@ -134,10 +134,8 @@ class CollisionPredictorNode(Node):
         start = time.perf_counter()
         stamp_s = conversions.stamp_to_ns(msg.header.stamp) * 1e-9
         ego_speed, ego_yaw_rate = self._ego_motion(stamp_s)
-        wheels = conversions.msg_to_ellipses(msg)
         # The detector's grouping keeps one cyclist's two wheels together where it can tell.
-        frame = FrameInput([w.ellipse for w in wheels], [w.wheel for w in wheels],
-                           np.array([w.cyclist_index for w in wheels], int))
+        frame = FrameInput.from_wheels(conversions.msg_to_ellipses(msg))
         step = self.tracker.step(stamp_s, frame, self.camera, ego_speed, ego_yaw_rate)
         for note in step.notes:
             self.get_logger().warning(note)

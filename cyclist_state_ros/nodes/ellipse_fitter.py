@@ -9,8 +9,10 @@
 | out       | /diagnostics                           | rate, processing time, skipped inputs   |
 
 Images and detections are paired by header stamp (core.stamp_sync, queue_size and slop_s). Each
-box gets the arc-based fit of core.ellipse_fit; boxes without a good ellipse are left out (an
-ellipse's detection_index says which box it came from). The output carries the image's header.
+box gets the arc-based fit of core.ellipse_fit; a thin box without a good ellipse (an edge-on
+wheel, fit.box_fallback_max_ratio) gets its inscribed ellipse with support 0, other boxes without
+one are left out (an ellipse's detection_index says which box it came from). The output carries
+the image's header.
 A bad image or box is counted and skipped with a throttled warning; no exception escapes.
 """
 from __future__ import annotations
@@ -23,7 +25,8 @@ from sensor_msgs.msg import Image
 
 from cyclist_state_msgs.msg import WheelDetectionArray, WheelEllipseArray
 from cyclist_state_ros import conversions
-from cyclist_state_ros.core.ellipse_fit import EllipseFitParams, fit_wheel_ellipse, to_gray
+from cyclist_state_ros.core.ellipse_fit import (EllipseFitParams, box_outline_ellipse,
+                                                fit_wheel_ellipse, to_gray)
 from cyclist_state_ros.core.overlay import draw_wheels
 from cyclist_state_ros.core.stamp_sync import ApproximateStampSync
 from cyclist_state_ros.core.types import WheelEllipse
@@ -113,7 +116,8 @@ class EllipseFitterNode(Node):
         ellipses: list[WheelEllipse] = []
         for index, box in enumerate(boxes):
             try:
-                fitted = fit_wheel_ellipse(gray, box, self.params)
+                fitted = (fit_wheel_ellipse(gray, box, self.params)
+                          or box_outline_ellipse(box, self.params))
             except ValueError as exc:
                 self.diagnostics.count_error('bad_box', f'bad box {index} at {stamp}: {exc}')
                 continue
