@@ -298,7 +298,7 @@ def test_a_box_ellipse_is_trusted_less_and_says_nothing_of_the_lean():
     both = wheels_on_ground([e, e], CAM, EXACT, from_box=np.array([False, True]))
     assert both.valid.all()
     fitted, boxed = np.trace(both.cov[0]), np.trace(both.cov[1])
-    assert boxed > 4.0 * fitted  # 3.5 px against 1 px of noise
+    assert boxed > 4.0 * fitted  # 0.1 semi-majors (3 px here) against 1 px of noise
     assert np.isfinite(both.tilt_sigma[0]) and np.isnan(both.tilt_sigma[1])
     assert both.ratio_sigma[1] > both.ratio_sigma[0]
     alone = wheels_on_ground([e], CAM, EXACT)

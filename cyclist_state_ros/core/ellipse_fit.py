@@ -1656,7 +1656,7 @@ def fit_wheel_ellipse(image: np.ndarray, box, params: EllipseFitParams | None = 
 def box_outline_ellipse(box, params: EllipseFitParams | None = None) -> WheelEllipse | None:
     """For a thin box no ellipse fits (an edge-on wheel): its inscribed upright ellipse, with
     support 0 and residual NaN, or None (a wider or shorter box, or box_fallback_max_ratio 0).
-    The predictor takes such an ellipse with box_ellipse_noise_px and no lean cue."""
+    The predictor takes such an ellipse with box_ellipse_noise_frac and no lean cue."""
     params = params or EllipseFitParams()
     x_min, y_min, x_max, y_max = _box_tuple(box)
     width, height = x_max - x_min, y_max - y_min

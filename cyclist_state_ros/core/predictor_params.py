@@ -44,8 +44,9 @@ PARAMETERS: list[ParamSpec] = [
     _p('geometry', 'wheel_diameter_min', 0.3, 1.0, 'tyre outer diameter prior, lower end (m)'),
     _p('geometry', 'wheel_diameter_max', 0.3, 1.0, 'tyre outer diameter prior, upper end (m)'),
     _p('geometry', 'ellipse_noise_px', 0.1, 10.0, 'std of each fitted ellipse parameter (px)'),
-    _p('geometry', 'box_ellipse_noise_px', 0.1, 20.0,
-       "the same for a detection box's inscribed ellipse (support 0; no lean cue) (px)"),
+    _p('geometry', 'box_ellipse_noise_frac', 0.01, 1.0,
+       "std of a detection box's inscribed ellipse's parameters (support 0; no lean cue), "
+       'as a fraction of its semi-major'),
     _p('geometry', 'pitch_sigma', 0.0, 0.05, 'std of the camera pitch to the road (rad)'),
     _p('geometry', 'model_sigma', 0.0, 1.0, 'extra ground-point std for model error (m)'),
     _p('geometry', 'size_error_frames', 1.0, 100.0,

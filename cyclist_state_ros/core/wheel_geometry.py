@@ -43,10 +43,11 @@ class WheelGeometryParams:
     # Std of each fitted ellipse parameter (centre, semi-axes), px. 0.1-10.
     ellipse_noise_px: float = 1.0
     # The same for an ellipse inscribed in a detection box (support 0: an edge-on wheel the
-    # fitter could not fit; its tilt says nothing of the lean), px. 0.1-20. The shipped
-    # detector's thin boxes (w/h < 0.35) on the validation split: their bottom edge and half
-    # height are off by 3.7 px (robust std at 2048 px; the centre across 1.5 px).
-    box_ellipse_noise_px: float = 3.5
+    # fitter could not fit; its tilt says nothing of the lean), as a fraction of its semi-major
+    # axis (the box's error grows with the wheel). 0.01-1. The shipped detector's thin boxes
+    # (w/h < 0.35) on the validation split: bottom edge and half height off by 0.10 and 0.105
+    # semi-majors (robust std; 0.36 px for boxes under 25 px tall at 1024 px, 3.2-3.5 px over 60).
+    box_ellipse_noise_frac: float = 0.1
     # Std of the camera pitch relative to the road (vehicle pitching, road slope), rad. 0-0.05.
     pitch_sigma: float = 0.001
     # Extra ground-point std for model error (flat road assumption, tangent-point offset), m. 0-1.
@@ -68,7 +69,7 @@ class WheelGeometryParams:
         if not 0.1 < self.wheel_diameter_min <= self.wheel_diameter_max:
             raise ValueError('wheel diameter prior must satisfy 0.1 < min <= max, got '
                              f'{self.wheel_diameter_min}..{self.wheel_diameter_max}')
-        for name in ('ellipse_noise_px', 'box_ellipse_noise_px', 'max_range',
+        for name in ('ellipse_noise_px', 'box_ellipse_noise_frac', 'max_range',
                      'min_semi_major_px'):
             if not getattr(self, name) > 0:
                 raise ValueError(f'{name} must be positive, got {getattr(self, name)}')
@@ -251,7 +252,7 @@ def wheels_on_ground(ellipses: list[Ellipse], camera: CameraModel,
     """Ground points, covariances and heading cues of the wheels behind the ellipses.
 
     from_box: (N,) bool, True where the ellipse is a detection box's inscribed one (pixel noise
-    box_ellipse_noise_px, no lean cue)."""
+    box_ellipse_noise_frac of its semi-major, no lean cue)."""
     e = _ellipse_arrays(ellipses)
     n = len(e)
     boxed = (np.zeros(n, dtype=bool) if from_box is None
@@ -270,7 +271,9 @@ def wheels_on_ground(ellipses: list[Ellipse], camera: CameraModel,
     safe[small, 2:4] = 10.0
     ok = finite & ~small
 
-    sigma_px = np.where(boxed, params.box_ellipse_noise_px, params.ellipse_noise_px)
+    # A box's inscribed ellipse is never trusted more than a fit.
+    sigma_px = np.where(boxed, np.maximum(params.box_ellipse_noise_frac * safe[:, 2],
+                                          params.ellipse_noise_px), params.ellipse_noise_px)
     # (a) ground contact of the lowest image point, Jacobian by finite differences (one call).
     lowest = _lowest_points(safe)
     step = 0.5
