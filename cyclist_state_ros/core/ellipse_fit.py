@@ -1538,6 +1538,13 @@ def box_crop(gray: np.ndarray, box: tuple[float, float, float, float],
     return BoxCrop(crop, cx0, cy0, crop.shape[1] / (cx1 - cx0), crop.shape[0] / (cy1 - cy0))
 
 
+def _detection_labels(box) -> dict:
+    """The wheel label and cyclist group a WheelDetection box hands on to its ellipse."""
+    if isinstance(box, WheelDetection):
+        return {'wheel': box.wheel, 'cyclist_index': box.cyclist_index}
+    return {'wheel': 0, 'cyclist_index': -1}
+
+
 def fit_wheel_ellipse_detailed(image: np.ndarray, box, params: EllipseFitParams | None = None,
                                encoding: str | None = None) -> BoxFit:
     """The wheel's tyre ellipse in one box, or None with the reason (see module docstring).
@@ -1640,10 +1647,8 @@ def fit_wheel_ellipse_detailed(image: np.ndarray, box, params: EllipseFitParams 
         # Support and residual stay those of the pick, the least-squares fit to the same band.
         final = _fit_tyre_outline(final, e)
     ellipse = _to_ellipse(final, sx, sy, (cx0, cy0))
-    labelled = isinstance(box, WheelDetection)
     result = WheelEllipse(ellipse, float(final_support), float(final_residual / scale),
-                          wheel=box.wheel if labelled else 0,
-                          cyclist_index=box.cyclist_index if labelled else -1)
+                          **_detection_labels(box))
     return BoxFit(result, '', scored.n_arcs, scored.n_candidates)
 
 
@@ -1662,21 +1667,25 @@ def box_outline_ellipse(box, params: EllipseFitParams | None = None) -> WheelEll
     width, height = x_max - x_min, y_max - y_min
     if not (height >= MIN_WHEEL_BOX_PX and 0.0 < width < params.box_fallback_max_ratio * height):
         return None
-    labelled = isinstance(box, WheelDetection)
     ellipse = Ellipse(0.5 * (x_min + x_max), 0.5 * (y_min + y_max), 0.5 * height, 0.5 * width,
                       0.5 * math.pi)
-    return WheelEllipse(ellipse, 0.0, math.nan, wheel=box.wheel if labelled else 0,
-                        cyclist_index=box.cyclist_index if labelled else -1)
+    return WheelEllipse(ellipse, 0.0, math.nan, **_detection_labels(box))
+
+
+def wheel_ellipse_for_box(gray: np.ndarray, box, params: EllipseFitParams | None = None
+                          ) -> WheelEllipse | None:
+    """What the graph publishes for one box: its fitted ellipse, else a thin box's
+    box_outline_ellipse, else None. gray: to_gray's image."""
+    return fit_wheel_ellipse(gray, box, params) or box_outline_ellipse(box, params)
 
 
 def fit_wheel_ellipses(image: np.ndarray, boxes: Sequence, params: EllipseFitParams | None = None,
                        encoding: str | None = None) -> list[WheelEllipse]:
-    """One ellipse per box where a good one exists, or a thin box's box_outline_ellipse;
-    detection_index says which box."""
+    """wheel_ellipse_for_box for each box that has one; detection_index says which box."""
     gray = to_gray(image, encoding)
     out = []
     for index, box in enumerate(boxes):
-        fitted = fit_wheel_ellipse(gray, box, params) or box_outline_ellipse(box, params)
+        fitted = wheel_ellipse_for_box(gray, box, params)
         if fitted is not None:
             fitted.detection_index = index
             out.append(fitted)

@@ -25,8 +25,7 @@ from sensor_msgs.msg import Image
 
 from cyclist_state_msgs.msg import WheelDetectionArray, WheelEllipseArray
 from cyclist_state_ros import conversions
-from cyclist_state_ros.core.ellipse_fit import (EllipseFitParams, box_outline_ellipse,
-                                                fit_wheel_ellipse, to_gray)
+from cyclist_state_ros.core.ellipse_fit import EllipseFitParams, to_gray, wheel_ellipse_for_box
 from cyclist_state_ros.core.overlay import draw_wheels
 from cyclist_state_ros.core.stamp_sync import ApproximateStampSync
 from cyclist_state_ros.core.types import WheelEllipse
@@ -116,8 +115,7 @@ class EllipseFitterNode(Node):
         ellipses: list[WheelEllipse] = []
         for index, box in enumerate(boxes):
             try:
-                fitted = (fit_wheel_ellipse(gray, box, self.params)
-                          or box_outline_ellipse(box, self.params))
+                fitted = wheel_ellipse_for_box(gray, box, self.params)
             except ValueError as exc:
                 self.diagnostics.count_error('bad_box', f'bad box {index} at {stamp}: {exc}')
                 continue
