@@ -149,10 +149,26 @@ def test_evaluate_collision_command_on_synthetic_scenes(tmp_path):
     out = tmp_path / 'eval.json'
     rc = main(['evaluate', 'collision', '--synth', '1', '--seed', '3', '--scenario',
                'crossing_collision', '--filter', 'both', '--json', str(out),
-               '--plot', str(tmp_path / 'eval.png')])
+               '--plot', str(tmp_path / 'eval.png'), '--video', str(tmp_path / 'videos')])
     assert rc == 0
     import cv2
     assert cv2.imread(str(tmp_path / 'eval.png')) is not None
+    # One top-view video per filter, every frame of the 60-frame scene, at its 10 Hz.
+    videos = sorted(p.name for p in (tmp_path / 'videos').iterdir())
+    assert videos == ['crossing_collision_3_kalman.mp4', 'crossing_collision_3_particle.mp4']
+    capture = cv2.VideoCapture(str(tmp_path / 'videos' / videos[0]))
+    assert capture.get(cv2.CAP_PROP_FPS) == pytest.approx(10.0)
+    frames = []
+    while True:
+        ok, frame = capture.read()
+        if not ok:
+            break
+        frames.append(frame)
+    assert len(frames) == 60 and frames[0].shape == (700, 400, 3)
+    # The scene ends in a collision: some frame is framed in red (CRITICAL), the first is not.
+    def red_frame(f):
+        return f[1, :, 2].mean() > 180 and f[1, :, 0].mean() < 80
+    assert not red_frame(frames[0]) and any(red_frame(f) for f in frames)
     data = json.loads(out.read_text())
     for block in ('kalman', 'particle'):
         for key in ('recall', 'false_alarm_rate', 'lead_time_median_s', 'lead_time_min_s',
@@ -168,6 +184,10 @@ def test_evaluate_collision_rejects_bad_arguments(tmp_path, capsys):
     assert main(['evaluate', 'collision', '--synth', '2', '--pixel-noise', '-1']) == 2
     assert main(['evaluate', 'collision', '--synth', '1', '--plot', 'out.jpg']) == 2
     assert 'out.jpg' in capsys.readouterr().err
+    (tmp_path / 'a_file').write_text('')
+    assert main(['evaluate', 'collision', '--synth', '1', '--video',
+                 str(tmp_path / 'a_file')]) == 2
+    assert 'a_file: exists and is not a folder' in capsys.readouterr().err
 
 
 def write_truth_bag(path: Path, truth, camera) -> None:

@@ -141,3 +141,48 @@ def test_video_rejects_bad_outputs_and_frames(tmp_path):
     assert writer.close() == 1
     assert frame_rate_from_stamps([5]) is None
     assert frame_rate_from_stamps([0, 40_000_000, 120_000_000]) == 25.0
+
+
+def test_top_view_draws_the_car_its_future_the_tracks_and_the_truth_where_they_are():
+    from cyclist_state_ros.core.ego import EgoVehicle
+    from cyclist_state_ros.core.overlay import (EGO_COLOR, EGO_FUTURE_COLOR, TopView,
+                                                draw_top_view)
+    view = TopView(ahead_m=50.0, behind_m=10.0, side_m=15.0, px_per_m=10.0)
+    assert view.size == (300, 600)
+    state = CyclistState('cyclist_3', x=20.0, y=5.0, vx=0.0, vy=-3.0, heading=-math.pi / 2,
+                         speed=3.0, covariance=np.diag([1.0, 0.25, 0.1, 0.1]))
+    path = np.array([[20.0, 5.0 - 0.3 * k] for k in range(31)])
+    warning = CollisionWarning('cyclist_3', LEVEL_WARNING, 0.8, 1.6, 18.0, path, 0.1)
+    truth = [CyclistState('true_1', x=30.0, y=-8.0, vx=0.0, vy=4.0, heading=math.pi / 2,
+                          speed=4.0)]
+    future = np.array([[10.0, 0.0, 0.0], [20.0, 0.0, 0.0]])
+    canvas = draw_top_view(view, EgoVehicle(), [state], [warning], truth, {'true_1': 1.5},
+                           'scene', 0.3, future)
+    assert canvas.shape == (600, 300, 3)
+    # Lines are anti-aliased: a thin one is its colour blended into the background.
+    b, g, r = (canvas[..., k].astype(int) for k in range(3))
+    orange = (r - b > 60) & (g - b > 30) & (r - g > 30)
+
+    def near(mask, xy, r=3):
+        (u, v), = view.to_pixels([xy])
+        return mask[int(v) - r:int(v) + r + 1, int(u) - r:int(u) + r + 1].any()
+
+    assert near(orange, (20.0, 5.0)), 'track dot missing'
+    assert near(orange, (20.0, 0.5)), 'predicted path missing'
+    # The 2-sd ellipse: 2 m ahead and behind the dot (x std 1 m), not 4 m.
+    assert near(orange, (22.0, 5.0), 1) and near(orange, (18.0, 5.0), 1)
+    assert not near(orange, (24.0, 5.0), 1)
+    lo, hi = np.min(canvas, axis=2).astype(int), np.max(canvas, axis=2).astype(int)
+    white = (lo > 120) & (hi - lo < 20)
+    assert near(white, (30.0, -8.0 + 0.5), 1), 'truth ring missing'
+    assert near(white, (30.0, -6.0), 1), 'truth motion line missing'
+    assert near(pixels_of(canvas, EGO_COLOR), (1.5, 0.0)), 'car footprint missing'
+    grey = np.all(np.abs(canvas.astype(int) - EGO_FUTURE_COLOR) <= 12, axis=2)
+    assert near(grey, (10.0 + 3.7 + 0.3, 0.0), 1) and near(grey, (20.0 + 3.7 + 0.3, 0.0), 1)
+    assert not pixels_of(canvas, LEVEL_COLORS[LEVEL_CRITICAL]).any()
+    critical = CollisionWarning('cyclist_3', LEVEL_CRITICAL, 1.0, 0.5, 2.0, path, 0.1)
+    framed = pixels_of(draw_top_view(view, EgoVehicle(), [state], [critical]),
+                       LEVEL_COLORS[LEVEL_CRITICAL])
+    assert framed[0].all() and framed[-1].all(), 'no red frame at CRITICAL'
+    with pytest.raises(ValueError, match='px_per_m'):
+        TopView(px_per_m=0.0)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+import re
 
 FILTER_CHOICES = ('kalman', 'kalman_ct', 'particle', 'both', 'all')
 
@@ -50,6 +51,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--json', type=Path, default=None, help='write the summary JSON here')
     parser.add_argument('--plot', type=Path, default=None, metavar='OUT.png',
                         help='plot lead times, error against horizon and 1 s error against range')
+    parser.add_argument('--video', type=Path, default=None, metavar='DIR',
+                        help='write each sequence, per filter, as an MP4 seen from above: the '
+                             'car, the tracks in their warning colours with their predicted '
+                             'paths, the ground truth')
 
 
 def _build_sequences(args: argparse.Namespace):
@@ -88,6 +93,10 @@ def run(args: argparse.Namespace) -> int:
     filters = {'both': ['kalman', 'particle'], 'all': ['kalman', 'kalman_ct', 'particle']}.get(
         args.filter, [args.filter])
     base = load_predictor_params(args.params)
+    if args.video is not None:
+        if args.video.exists() and not args.video.is_dir():
+            raise ValueError(f'--video {args.video}: exists and is not a folder')
+        args.video.mkdir(parents=True, exist_ok=True)
     jobs = _build_sequences(args)
     interrupted = False
 
@@ -98,6 +107,7 @@ def run(args: argparse.Namespace) -> int:
     previous = signal.signal(signal.SIGINT, stop)
     results = {name: [] for name in filters}
     skipped: list[str] = []
+    videos = 0
     try:
         for job in tqdm(jobs, desc='sequences', unit='seq', total=len(jobs)):
             if interrupted:
@@ -109,8 +119,17 @@ def run(args: argparse.Namespace) -> int:
                 continue
             for name in filters:
                 tracker_params, collision_params = base.with_filter(name)
-                results[name].append(run_sequence(seq, tracker_params, collision_params,
-                                                  should_stop=lambda: interrupted))
+                video = (None if args.video is None else TopViewVideo(
+                    args.video / f'{_file_stem(seq.name)}_{name}.mp4', seq, name,
+                    collision_params.horizon_s, collision_params.margin_m))
+                try:
+                    results[name].append(run_sequence(seq, tracker_params, collision_params,
+                                                      should_stop=lambda: interrupted,
+                                                      on_frame=video))
+                finally:
+                    if video is not None:
+                        video.close()
+                        videos += 1
     finally:
         signal.signal(signal.SIGINT, previous)
     summary = {name: summarize(res, args.min_lead) for name, res in results.items()}
@@ -164,6 +183,8 @@ def run(args: argparse.Namespace) -> int:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(out, indent=2, allow_nan=False, default=str))
         print(f'wrote {args.json}')
+    if args.video is not None:
+        print(f'wrote {videos} video(s) to {args.video}')
     if args.plot is not None:
         from cyclist_state_ros.plots import plot_collision_evaluation
         source = f'{args.synth} synthetic scenes (seed {args.seed})' if args.synth is not None \
@@ -172,6 +193,45 @@ def run(args: argparse.Namespace) -> int:
                                   f'{source}, {args.source} ellipses')
         print(f'wrote {args.plot}')
     return 130 if interrupted else 0
+
+
+def _file_stem(name: str) -> str:
+    return re.sub(r'[^A-Za-z0-9_.-]+', '_', name).strip('._') or 'sequence'
+
+
+class TopViewVideo:
+    """One sequence's run under one filter, drawn from above each frame
+    (core.overlay.draw_top_view), as an MP4 at the sequence's frame rate: run_sequence's
+    on_frame. close() finishes the file."""
+
+    def __init__(self, path: Path, seq, filter_name: str, horizon_s: float,
+                 margin_m: float) -> None:
+        import numpy as np
+        from cyclist_state_ros.core.overlay import TopView
+        from cyclist_state_ros.data.video import StampedVideoWriter
+        self.writer = StampedVideoWriter(path)
+        self.seq, self.filter_name, self.margin_m = seq, filter_name, margin_m
+        self.future_s = np.arange(1.0, horizon_s + 1e-9)  # where the car will be, each second
+        self.view = TopView()
+
+    def __call__(self, frame, step, warnings) -> None:
+        import math
+        from cyclist_state_ros.core.collision import ego_poses
+        from cyclist_state_ros.core.overlay import draw_top_view
+        from cyclist_state_ros.core.types import CyclistState
+        truth = [CyclistState(c.trackid, c.x, c.y, c.speed * math.cos(c.heading),
+                              c.speed * math.sin(c.heading), c.heading, c.speed)
+                 for c in frame.cyclists]
+        contact = {trackid: t - frame.time for trackid, t in self.seq.collision_times.items()
+                   if t is not None}
+        future = ego_poses(frame.ego_speed, frame.ego_yaw_rate, self.future_s)
+        canvas = draw_top_view(self.view, self.seq.ego, step.states, warnings, truth, contact,
+                               f'{self.seq.name} {self.filter_name} {frame.time:.1f}s',
+                               self.margin_m, future)
+        self.writer.add(int(round(frame.time * 1e9)), canvas)
+
+    def close(self) -> int:
+        return self.writer.close()
 
 
 def data_errors() -> tuple[type[BaseException], ...]:

@@ -19,8 +19,8 @@ from scipy.optimize import linear_sum_assignment
 from cyclist_state_ros.core.camera import CameraModel
 from cyclist_state_ros.core.collision import CollisionParams, CollisionPredictor
 from cyclist_state_ros.core.ego import EgoVehicle
-from cyclist_state_ros.core.tracking import CyclistTracker, FrameInput, TrackerParams
-from cyclist_state_ros.core.types import LEVEL_WARNING
+from cyclist_state_ros.core.tracking import CyclistTracker, FrameInput, StepResult, TrackerParams
+from cyclist_state_ros.core.types import LEVEL_WARNING, CollisionWarning
 from cyclist_state_ros.core.wheel_geometry import wrap_angle
 
 HORIZONS_S = (0.0, 1.0, 2.0)
@@ -115,7 +115,12 @@ def _match(states_xy: np.ndarray, truth_xy: np.ndarray, gate: float) -> list[tup
 
 def run_sequence(seq: EvalSequence, tracker_params: TrackerParams,
                  collision_params: CollisionParams, match_gate: float = 2.0,
-                 should_stop: Callable[[], bool] | None = None) -> SequenceResult:
+                 should_stop: Callable[[], bool] | None = None,
+                 on_frame: Callable[[EvalFrame, StepResult, list[CollisionWarning]], None]
+                 | None = None) -> SequenceResult:
+    """Tracker and collision predictor over the sequence, scored against its truth. on_frame
+    sees each frame with what the tracker and the predictor made of it (the evaluation's
+    videos); it is not timed."""
     tracker = CyclistTracker(tracker_params)
     predictor = CollisionPredictor(seq.ego, collision_params)
     result = SequenceResult(name=seq.name, scenario=seq.scenario, collides=seq.collides,
@@ -139,6 +144,8 @@ def run_sequence(seq: EvalSequence, tracker_params: TrackerParams,
         step = tracker.step(f.time, f.frame, seq.camera, f.ego_speed, f.ego_yaw_rate)
         warnings = predictor.warnings(f.time, step.tracks, f.ego_speed, f.ego_yaw_rate)
         elapsed_ms = (_time.perf_counter() - t0) * 1e3
+        if on_frame is not None:
+            on_frame(f, step, warnings)
         n_cyclists = max(len(tracker.tracks), 1)
         result.update_ms.append(elapsed_ms / n_cyclists)
         result.notes.extend(step.notes)

@@ -1,4 +1,5 @@
-"""Drawing the pipeline's results over camera frames (the debug image, evaluation overlays).
+"""Drawing the pipeline's results over camera frames (the debug image, evaluation overlays) and
+on a top view of the road round the car (the collision evaluation's videos).
 
 ROS-free: images are numpy BGR arrays, results are core dataclasses. Every function draws on a
 copy or on a canvas the caller owns; colours are BGR. Ellipses are drawn with cv2's sub-pixel
@@ -6,13 +7,15 @@ shift so small wheels keep their shape.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
 import math
-from typing import Sequence
+from typing import Mapping, Sequence
 
 import cv2
 import numpy as np
 
 from cyclist_state_ros.core.camera import CameraModel
+from cyclist_state_ros.core.ego import EgoVehicle
 from cyclist_state_ros.core.types import (LEVEL_CAUTION, LEVEL_CRITICAL, LEVEL_NAMES, LEVEL_NONE,
                                           LEVEL_WARNING, CollisionWarning, CyclistState, Ellipse,
                                           WheelDetection, WheelEllipse)
@@ -25,6 +28,13 @@ BOX_ELLIPSE_COLOR = (255, 0, 255)  # magenta: a box's inscribed ellipse (no edge
 _SHIFT = 4  # cv2 fixed-point bits: coordinates in 1/16 px
 # Path points nearer the camera plane than this project arbitrarily far off the image.
 MIN_DEPTH_M = 0.5
+# Top view: the ground truth (white, hollow), the car, the grid.
+TRUTH_COLOR = (255, 255, 255)
+EGO_COLOR = (150, 150, 150)
+EGO_FUTURE_COLOR = (110, 110, 110)
+GRID_COLOR = (70, 70, 70)
+GRID_TEXT_COLOR = (120, 120, 120)
+TOP_VIEW_BACKGROUND = (35, 35, 35)
 
 
 def to_bgr_canvas(image: np.ndarray) -> np.ndarray:
@@ -154,3 +164,125 @@ def draw_collision_overlay(image: np.ndarray, boxes: Sequence[WheelDetection],
                       LEVEL_COLORS[LEVEL_CRITICAL], 4 * thickness)
     return canvas
 
+
+
+@dataclass(frozen=True)
+class TopView:
+    """A top view of the road round the car: base_link x (forward) up, y (left) to the left."""
+
+    ahead_m: float = 60.0
+    behind_m: float = 10.0
+    side_m: float = 20.0
+    px_per_m: float = 10.0
+    grid_m: float = 10.0
+
+    def __post_init__(self) -> None:
+        for name in ('ahead_m', 'behind_m', 'side_m', 'px_per_m', 'grid_m'):
+            if not getattr(self, name) > 0:
+                raise ValueError(f'TopView.{name} must be > 0, got {getattr(self, name)}')
+
+    @property
+    def size(self) -> tuple[int, int]:
+        """(width, height) px, both even (what MP4 encoders want)."""
+        def even(metres: float) -> int:
+            return 2 * int(math.ceil(metres * self.px_per_m / 2))
+        return even(2 * self.side_m), even(self.ahead_m + self.behind_m)
+
+    def to_pixels(self, xy: np.ndarray) -> np.ndarray:
+        """(N, 2) base_link x, y (m) -> (N, 2) u, v (px), clipped to a few view sizes around it
+        (safe for cv2's int coordinates)."""
+        xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+        uv = np.column_stack([(self.side_m - xy[:, 1]) * self.px_per_m,
+                              (self.ahead_m - xy[:, 0]) * self.px_per_m])
+        size = np.array(self.size, dtype=float)
+        return np.clip(uv, -4.0 * size, 5.0 * size)
+
+
+def _polyline(canvas: np.ndarray, uv: np.ndarray, color: tuple[int, int, int], thickness: int,
+              closed: bool = False) -> None:
+    cv2.polylines(canvas, [np.round(uv * (1 << _SHIFT)).astype(np.int32)], closed, color,
+                  thickness, cv2.LINE_AA, _SHIFT)
+
+
+def _covariance_outline(xy: np.ndarray, cov: np.ndarray, n_sigma: float = 2.0,
+                        n: int = 24) -> np.ndarray:
+    """(n, 2) points of the n_sigma contour of a 2x2 position covariance round xy."""
+    evals, evecs = np.linalg.eigh(0.5 * (cov + cov.T))
+    t = np.linspace(0.0, 2.0 * math.pi, n, endpoint=False)
+    circle = np.column_stack([np.cos(t), np.sin(t)]) * (n_sigma * np.sqrt(np.maximum(evals, 0.0)))
+    return xy + circle @ evecs.T
+
+
+def draw_top_view(view: TopView, ego: EgoVehicle, states: Sequence[CyclistState],
+                  warnings: Sequence[CollisionWarning], truth: Sequence[CyclistState] = (),
+                  contact_in_s: Mapping[str, float] | None = None, title: str = '',
+                  margin_m: float = 0.0, ego_future: np.ndarray | None = None) -> np.ndarray:
+    """The collision stage from above: the car (its footprint, and grown by margin_m as the
+    predictor checks it; outlined where it will be at the ego_future poses, (K, 3) x, y, yaw),
+    every track in its warning level's colour (dot, 2-sigma position ellipse, predicted path,
+    label) and the ground truth in white (ring and 1 s of motion; contact_in_s: true cyclist id
+    -> seconds to its first contact, labelled). A new canvas."""
+    width, height = view.size
+    canvas = np.full((height, width, 3), TOP_VIEW_BACKGROUND, np.uint8)
+    ppm = view.px_per_m
+    for x in np.arange(-math.floor(view.behind_m / view.grid_m) * view.grid_m,
+                       view.ahead_m + 1e-9, view.grid_m):
+        v = int(round((view.ahead_m - x) * ppm))
+        cv2.line(canvas, (0, v), (width - 1, v), GRID_COLOR, 1)
+        if x > 0:
+            cv2.putText(canvas, f'{x:.0f} m', (3, v - 3), cv2.FONT_HERSHEY_SIMPLEX, 0.35,
+                        GRID_TEXT_COLOR, 1, cv2.LINE_AA)
+    for y in np.arange(-math.floor(view.side_m / view.grid_m) * view.grid_m, view.side_m + 1e-9,
+                       view.grid_m):
+        u = int(round((view.side_m - y) * ppm))
+        cv2.line(canvas, (u, 0), (u, height - 1), GRID_COLOR, 1)
+    x0, x1, half = -ego.rear_overhang, ego.x_front, ego.width / 2
+    corners = np.array([[x0, -half], [x1, -half], [x1, half], [x0, half]])
+    cv2.fillPoly(canvas, [np.round(view.to_pixels(corners)).astype(np.int32)], EGO_COLOR)
+    grown = corners + margin_m * np.sign(corners - [0.5 * (x0 + x1), 0.0])
+    if margin_m > 0:
+        _polyline(canvas, view.to_pixels(grown), EGO_COLOR, 1, closed=True)
+    for x, y, yaw in np.asarray(ego_future if ego_future is not None else np.zeros((0, 3))):
+        c, s_ = math.cos(yaw), math.sin(yaw)
+        moved = grown @ np.array([[c, s_], [-s_, c]]) + [x, y]
+        _polyline(canvas, view.to_pixels(moved), EGO_FUTURE_COLOR, 1, closed=True)
+    for c in truth:
+        (u, v), = view.to_pixels([[c.x, c.y]])
+        radius = max(2, int(round(0.5 * ppm)))
+        cv2.circle(canvas, (int(round(u)), int(round(v))), radius, TRUTH_COLOR, 1, cv2.LINE_AA)
+        ahead = [[c.x, c.y], [c.x + c.speed * math.cos(c.heading),
+                              c.y + c.speed * math.sin(c.heading)]]
+        _polyline(canvas, view.to_pixels(ahead), TRUTH_COLOR, 1)
+        if contact_in_s and c.id in contact_in_s:
+            t_col = contact_in_s[c.id]
+            text = f'contact in {t_col:.1f}s' if t_col >= 0 else 'contact'
+            draw_label(canvas, text, u + radius + 2, v + 14, TRUTH_COLOR, 0.35)
+    by_id = {w.cyclist_id: w for w in warnings}
+    for state in states:
+        warning = by_id.get(state.id)
+        level = warning.level if warning is not None else LEVEL_NONE
+        color = LEVEL_COLORS[level]
+        xy = np.array([state.x, state.y])
+        if warning is not None and len(warning.predicted_path) >= 2:
+            _polyline(canvas, view.to_pixels(warning.predicted_path), color,
+                      1 + (level >= LEVEL_WARNING))
+        cov = np.asarray(state.covariance, dtype=float)
+        if cov.shape == (4, 4) and np.all(np.isfinite(cov[:2, :2])):
+            _polyline(canvas, view.to_pixels(_covariance_outline(xy, cov[:2, :2])), color, 1,
+                      closed=True)
+        (u, v), = view.to_pixels(xy)
+        cv2.circle(canvas, (int(round(u)), int(round(v))), 3, color, -1, cv2.LINE_AA)
+        text = warning_text(state.id, warning)
+        if warning is not None and warning.level > LEVEL_NONE:
+            text += f' p{warning.probability:.2f}'
+        draw_label(canvas, text, u + 6, v - 4, color, 0.35)
+    top = max((w.level for w in warnings), default=LEVEL_NONE)
+    banner = LEVEL_NAMES[top] if top > LEVEL_NONE else 'no warning'
+    draw_label(canvas, f'{title}  {banner}' if title else banner, 4, 4, LEVEL_COLORS[top], 0.4)
+    draw_label(canvas, 'tracks: dot, 2-sd ellipse, path in the level colour', 4, height - 18,
+               TRUTH_COLOR, 0.3)
+    draw_label(canvas, 'white: truth   grey outlines: the car each second ahead', 4, height - 4,
+               TRUTH_COLOR, 0.3)
+    if top == LEVEL_CRITICAL:
+        cv2.rectangle(canvas, (0, 0), (width - 1, height - 1), LEVEL_COLORS[LEVEL_CRITICAL], 3)
+    return canvas
