@@ -548,6 +548,29 @@ def test_a_lean_turn_must_turn_the_heading_more_than_the_weaves_swings():
         pytest.approx(0.4)
 
 
+def test_a_lean_turn_outlives_a_frame_without_a_lean():
+    """A box's inscribed ellipse shows no lean: the update it makes leaves the turn the leans
+    called standing for lean_max_age_s (0.25 s by default), not beyond, not with 0."""
+    from types import SimpleNamespace
+    from cyclist_state_ros.core.collision import observed_turn_rate
+    from cyclist_state_ros.core.cyclist_association import TrackLife, TrackLifeParams
+    from cyclist_state_ros.core.tracking import Track
+    motion = SimpleNamespace(omega=np.array([0.0]))  # a turning filter turning at 0
+    track = Track(id='cyclist_1', filter=SimpleNamespace(mean_motion=lambda: motion),
+                  life=TrackLife(TrackLifeParams()))
+    rates = np.concatenate([np.random.default_rng(0).normal(0.0, 0.03, 10), np.full(4, 0.45)])
+    for k, w in enumerate(rates):
+        track.lean_history.append((0.1 * k, float(w), 0.05))
+    track.life.last_update_time = 1.3 + 0.1  # this frame's update showed no lean
+    params = CollisionParams()
+    assert params.lean_max_age_s == 0.25
+    called = observed_turn_rate(track, params)
+    assert called.from_lean and called.omega == pytest.approx(0.45)
+    assert not observed_turn_rate(track, dataclasses.replace(params, lean_max_age_s=0.0)).from_lean
+    track.life.last_update_time = 1.3 + 0.3
+    assert not observed_turn_rate(track, params).from_lean
+
+
 def test_a_young_tracks_clear_fast_lean_calls_a_turn():
     """A track born just before a turn has seen too little of the rider's weave for the weave
     rules (lean_weave_frames), and the turn's run of leans to one side keeps it so: a clear lean

@@ -8,7 +8,7 @@ import pytest
 from collision_sim import crossing_collision, straight_scene
 from cyclist_state_ros.core.types import Ellipse
 from cyclist_state_ros.core.tracking import (FilterParams, CyclistTracker, FrameInput,
-                                             TrackerParams, ego_displacement)
+                                             LeanTurn, TrackerParams, ego_displacement)
 
 FILTERS = ('kalman', 'kalman_ct', 'particle')
 
@@ -442,6 +442,19 @@ def test_lean_turn_rate_tells_a_turn_from_a_weave():
     weave = _track_with_leans(0.5 * np.sin(2 * math.pi * t / 2.0 + 1.0))
     swing = weave.lean_turn_rate(window=2, weave_window=20)
     assert abs(swing.omega) > 0.3 and swing.weave > 0.25
+
+
+def test_a_lean_outlives_updates_without_one_by_at_most_max_age():
+    """An update that shows no lean (a detection box's inscribed ellipse has no tilt) leaves the
+    last leans standing for max_age_s after them; later, or with 0, there is no lean."""
+    turn = _track_with_leans(np.concatenate([np.zeros(10), np.full(4, 0.35)]))
+    assert turn.lean_turn_rate(max_age_s=0.0).omega == pytest.approx(0.35)
+    turn.life.last_update_time += 0.1  # one update without a lean
+    assert turn.lean_turn_rate(max_age_s=0.0) == LeanTurn()
+    kept = turn.lean_turn_rate(max_age_s=0.25)
+    assert kept.omega == pytest.approx(0.35) and kept.weave_frames >= 8
+    turn.life.last_update_time += 0.2  # 0.3 s since the last lean
+    assert turn.lean_turn_rate(max_age_s=0.25) == LeanTurn()
 
 
 def test_lean_swing_is_the_heading_change_of_the_run_and_of_the_weaves_largest():

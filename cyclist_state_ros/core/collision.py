@@ -83,6 +83,9 @@ class CollisionParams:
     # and the more alarming prediction kept: the filtered speed's noise reads as braking now
     # and then (the hypotheses keep the acceleration's spread).
     lean_turn_checks_unbraked: bool = True
+    # The last lean still counts this long (s, 0-1) after an update that showed none (a
+    # detection box's inscribed ellipse has no tilt; a far edge-on wheel often is one).
+    lean_max_age_s: float = 0.25
     seed: int = 0                     # random seed of the hypotheses
 
     def __post_init__(self) -> None:
@@ -204,7 +207,8 @@ def observed_turn_rate(track: Track, params: CollisionParams) -> ObservedTurn:
     filter's own turn rate is dropped (0, replacing it) by the same rules: when it is within the
     rider's weave or the lean shows less turn.
     """
-    lean = (track.lean_turn_rate(params.lean_window, params.lean_weave_window)
+    lean = (track.lean_turn_rate(params.lean_window, params.lean_weave_window,
+                                 params.lean_max_age_s)
             if params.use_lean_turn_rate else LeanTurn())
     gate = params.min_observed_turn_rate
     if math.isfinite(lean.weave):

@@ -163,6 +163,8 @@ PARAMETERS: list[ParamSpec] = [
     _p('collision', 'lean_turn_checks_unbraked', None, None,
        'while the lean shows a turn, the paths are also predicted without an observed '
        'deceleration and the more alarming prediction kept'),
+    _p('collision', 'lean_max_age_s', 0.0, 1.0,
+       'the last lean still counts this long after an update that showed none (s)'),
     _p('collision', 'seed', 0, 2 ** 31 - 1, 'random seed of the motion hypotheses'),
     _p('ego', 'length', 1.0, 20.0, 'ego vehicle length (m)'),
     _p('ego', 'width', 0.5, 4.0, 'ego vehicle width (m)'),

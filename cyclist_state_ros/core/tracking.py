@@ -894,10 +894,13 @@ class Track:
         omega_sigma = GRAVITY * phi_sigma / (math.cos(phi) ** 2 * speed)
         self.lean_history.append((time, omega, omega_sigma))
 
-    def lean_turn_rate(self, window: int = 2, weave_window: int = 20) -> LeanTurn:
-        """The yaw rate the last `window` leans say and the rider's own weave before it."""
+    def lean_turn_rate(self, window: int = 2, weave_window: int = 20,
+                       max_age_s: float = 0.0) -> LeanTurn:
+        """The yaw rate the last `window` leans say and the rider's own weave before it; none
+        when the last lean is more than max_age_s older than the track's last update (an
+        update without a lean: a detection box's inscribed ellipse, a rider turned side on)."""
         if (len(self.lean_history) < window
-                or self.lean_history[-1][0] < self.life.last_update_time - 1e-9):
+                or self.lean_history[-1][0] < self.life.last_update_time - max_age_s - 1e-9):
             return LeanTurn()
         hist = np.array(self.lean_history)
         omegas, sigmas = hist[:, 1], hist[:, 2]
