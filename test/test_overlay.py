@@ -157,7 +157,7 @@ def test_top_view_draws_the_car_its_future_the_tracks_and_the_truth_where_they_a
                           speed=4.0)]
     future = np.array([[10.0, 0.0, 0.0], [20.0, 0.0, 0.0]])
     canvas = draw_top_view(view, EgoVehicle(), [state], [warning], truth, {'true_1': 1.5},
-                           'scene', 0.3, future)
+                           'scene', 0.3, future, np.array([[35.0, 10.0]]))
     assert canvas.shape == (600, 300, 3)
     # Lines are anti-aliased: a thin one is its colour blended into the background.
     b, g, r = (canvas[..., k].astype(int) for k in range(3))
@@ -177,6 +177,9 @@ def test_top_view_draws_the_car_its_future_the_tracks_and_the_truth_where_they_a
     assert near(white, (30.0, -8.0 + 0.5), 1), 'truth ring missing'
     assert near(white, (30.0, -6.0), 1), 'truth motion line missing'
     assert near(pixels_of(canvas, EGO_COLOR), (1.5, 0.0)), 'car footprint missing'
+    blue = (b - r > 100) & (g - r > 50)
+    assert near(blue, (35.0, 10.0), 1) and not near(blue, (35.0, 10.0 + 1.0), 2), \
+        'wheel point cross missing or too large'
     grey = np.all(np.abs(canvas.astype(int) - EGO_FUTURE_COLOR) <= 12, axis=2)
     assert near(grey, (10.0 + 3.7 + 0.3, 0.0), 1) and near(grey, (20.0 + 3.7 + 0.3, 0.0), 1)
     assert not pixels_of(canvas, LEVEL_COLORS[LEVEL_CRITICAL]).any()

@@ -87,6 +87,9 @@ def test_bad_and_single_wheels_do_not_break_tracking():
         if k == 11:
             frame = bad  # an empty array
         step = tracker.step(f.time, frame, scene.camera, 5.0, 0.0)
+        # The usable wheels' ground points, near the cyclist (the wheels are +-0.5 m from it).
+        assert step.wheel_points.shape == (len(frame.ellipses) - len(step.rejected_wheels), 2)
+        assert np.all(np.linalg.norm(step.wheel_points - f.truth_xy, axis=1) < 1.0)
         if k % 4 == 2:
             assert any('non-finite' in r for r in step.rejected_wheels)
     assert len(step.states) == 1

@@ -200,9 +200,9 @@ def _file_stem(name: str) -> str:
 
 
 class TopViewVideo:
-    """One sequence's run under one filter, drawn from above each frame
-    (core.overlay.draw_top_view), as an MP4 at the sequence's frame rate: run_sequence's
-    on_frame. close() finishes the file."""
+    """One sequence's run under one filter, drawn from above each frame with the frame's
+    wheel ground points (core.overlay.draw_top_view), as an MP4 at the sequence's frame rate:
+    run_sequence's on_frame. close() finishes the file."""
 
     def __init__(self, path: Path, seq, filter_name: str, horizon_s: float,
                  margin_m: float) -> None:
@@ -227,7 +227,7 @@ class TopViewVideo:
         future = ego_poses(frame.ego_speed, frame.ego_yaw_rate, self.future_s)
         canvas = draw_top_view(self.view, self.seq.ego, step.states, warnings, truth, contact,
                                f'{self.seq.name} {self.filter_name} {frame.time:.1f}s',
-                               self.margin_m, future)
+                               self.margin_m, future, step.wheel_points)
         self.writer.add(int(round(frame.time * 1e9)), canvas)
 
     def close(self) -> int:

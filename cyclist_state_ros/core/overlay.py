@@ -30,6 +30,7 @@ _SHIFT = 4  # cv2 fixed-point bits: coordinates in 1/16 px
 MIN_DEPTH_M = 0.5
 # Top view: the ground truth (white, hollow), the car, the grid.
 TRUTH_COLOR = (255, 255, 255)
+WHEEL_POINT_COLOR = (230, 160, 60)  # light blue: a wheel's measured ground point
 EGO_COLOR = (150, 150, 150)
 EGO_FUTURE_COLOR = (110, 110, 110)
 GRID_COLOR = (70, 70, 70)
@@ -216,9 +217,11 @@ def _covariance_outline(xy: np.ndarray, cov: np.ndarray, n_sigma: float = 2.0,
 def draw_top_view(view: TopView, ego: EgoVehicle, states: Sequence[CyclistState],
                   warnings: Sequence[CollisionWarning], truth: Sequence[CyclistState] = (),
                   contact_in_s: Mapping[str, float] | None = None, title: str = '',
-                  margin_m: float = 0.0, ego_future: np.ndarray | None = None) -> np.ndarray:
+                  margin_m: float = 0.0, ego_future: np.ndarray | None = None,
+                  wheel_points: np.ndarray | None = None) -> np.ndarray:
     """The collision stage from above: the car (its footprint, and grown by margin_m as the
     predictor checks it; outlined where it will be at the ego_future poses, (K, 3) x, y, yaw),
+    the frame's wheel ground points ((N, 2), the tracker's measurements) as small crosses,
     every track in its warning level's colour (dot, 2-sigma position ellipse, predicted path,
     label) and the ground truth in white (ring and 1 s of motion; contact_in_s: true cyclist id
     -> seconds to its first contact, labelled). A new canvas."""
@@ -246,6 +249,10 @@ def draw_top_view(view: TopView, ego: EgoVehicle, states: Sequence[CyclistState]
         c, s_ = math.cos(yaw), math.sin(yaw)
         moved = grown @ np.array([[c, s_], [-s_, c]]) + [x, y]
         _polyline(canvas, view.to_pixels(moved), EGO_FUTURE_COLOR, 1, closed=True)
+    points = np.zeros((0, 2)) if wheel_points is None else np.asarray(wheel_points, float)
+    for u, v in view.to_pixels(points.reshape(-1, 2)):
+        cv2.drawMarker(canvas, (int(round(u)), int(round(v))), WHEEL_POINT_COLOR,
+                       cv2.MARKER_CROSS, 7, 1)
     for c in truth:
         (u, v), = view.to_pixels([[c.x, c.y]])
         radius = max(2, int(round(0.5 * ppm)))
@@ -281,8 +288,8 @@ def draw_top_view(view: TopView, ego: EgoVehicle, states: Sequence[CyclistState]
     draw_label(canvas, f'{title}  {banner}' if title else banner, 4, 4, LEVEL_COLORS[top], 0.4)
     draw_label(canvas, 'tracks: dot, 2-sd ellipse, path in the level colour', 4, height - 18,
                TRUTH_COLOR, 0.3)
-    draw_label(canvas, 'white: truth   grey outlines: the car each second ahead', 4, height - 4,
-               TRUTH_COLOR, 0.3)
+    draw_label(canvas, 'white: truth   blue +: wheels measured   grey: the car each second ahead',
+               4, height - 4, TRUTH_COLOR, 0.3)
     if top == LEVEL_CRITICAL:
         cv2.rectangle(canvas, (0, 0), (width - 1, height - 1), LEVEL_COLORS[LEVEL_CRITICAL], 3)
     return canvas

@@ -1008,6 +1008,8 @@ class StepResult:
     tracks: list[Track]
     notes: list[str]
     rejected_wheels: list[str]
+    # (N, 2) base_link ground points of this frame's usable wheels (the tracker's measurements).
+    wheel_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
 
 
 class CyclistTracker:
@@ -1085,7 +1087,8 @@ class CyclistTracker:
             self._next_id += 1
         states = [self.state_of(t) for t in self.tracks if t.confirmed]
         return StepResult(states=states, tracks=[t for t in self.tracks if t.confirmed],
-                          notes=notes, rejected_wheels=rejected)
+                          notes=notes, rejected_wheels=rejected,
+                          wheel_points=wheels.xy[wheels.valid].reshape(-1, 2))
 
     @staticmethod
     def state_of(track: Track) -> CyclistState:
