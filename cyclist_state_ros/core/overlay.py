@@ -93,6 +93,20 @@ def draw_wheels(image: np.ndarray, boxes: Sequence[WheelDetection],
     return canvas
 
 
+def _clip_for_cv2(uv: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """(N, 2) pixels clipped to a few canvas sizes (width, height) around the canvas, so that
+    cv2's int coordinates cannot overflow."""
+    size_ = np.array(size, dtype=float)
+    return np.clip(uv, -4.0 * size_, 5.0 * size_)
+
+
+def _polyline(canvas: np.ndarray, uv: np.ndarray, color: tuple[int, int, int], thickness: int,
+              closed: bool = False) -> None:
+    """Anti-aliased sub-pixel polyline through (N, 2) pixels."""
+    cv2.polylines(canvas, [np.round(uv * (1 << _SHIFT)).astype(np.int32)], closed, color,
+                  thickness, cv2.LINE_AA, _SHIFT)
+
+
 def project_ground_points(camera: CameraModel, xy: np.ndarray) -> np.ndarray:
     """(N, 2) base_link road points -> (M, 2) pixels of those at least MIN_DEPTH_M in front of
     the camera, clipped to a few image sizes around it (safe for cv2's int coordinates)."""
@@ -102,8 +116,7 @@ def project_ground_points(camera: CameraModel, xy: np.ndarray) -> np.ndarray:
     if len(points) == 0:
         return np.zeros((0, 2))
     uv, _ = camera.project(points)
-    size = np.array([camera.width, camera.height], dtype=float)
-    return np.clip(uv, -4.0 * size, 5.0 * size)
+    return _clip_for_cv2(uv, (camera.width, camera.height))
 
 
 def warning_text(state_id: str, warning: CollisionWarning | None) -> str:
@@ -142,8 +155,7 @@ def draw_collision_overlay(image: np.ndarray, boxes: Sequence[WheelDetection],
         if warning is not None and len(warning.predicted_path):
             path = project_ground_points(camera, warning.predicted_path)
             if len(path) >= 2:
-                cv2.polylines(canvas, [np.round(path * (1 << _SHIFT)).astype(np.int32)], False,
-                              color, thickness + (level >= LEVEL_WARNING), cv2.LINE_AA, _SHIFT)
+                _polyline(canvas, path, color, thickness + (level >= LEVEL_WARNING))
         foot = project_ground_points(camera, [[state.x, state.y]])
         if len(foot) == 0:
             listed.append((text, level))  # behind the camera: only the list can show it
@@ -164,7 +176,6 @@ def draw_collision_overlay(image: np.ndarray, boxes: Sequence[WheelDetection],
         cv2.rectangle(canvas, (0, 0), (canvas.shape[1] - 1, canvas.shape[0] - 1),
                       LEVEL_COLORS[LEVEL_CRITICAL], 4 * thickness)
     return canvas
-
 
 
 @dataclass(frozen=True)
@@ -195,14 +206,7 @@ class TopView:
         xy = np.asarray(xy, dtype=float).reshape(-1, 2)
         uv = np.column_stack([(self.side_m - xy[:, 1]) * self.px_per_m,
                               (self.ahead_m - xy[:, 0]) * self.px_per_m])
-        size = np.array(self.size, dtype=float)
-        return np.clip(uv, -4.0 * size, 5.0 * size)
-
-
-def _polyline(canvas: np.ndarray, uv: np.ndarray, color: tuple[int, int, int], thickness: int,
-              closed: bool = False) -> None:
-    cv2.polylines(canvas, [np.round(uv * (1 << _SHIFT)).astype(np.int32)], closed, color,
-                  thickness, cv2.LINE_AA, _SHIFT)
+        return _clip_for_cv2(uv, self.size)
 
 
 def _covariance_outline(xy: np.ndarray, cov: np.ndarray, n_sigma: float = 2.0,
