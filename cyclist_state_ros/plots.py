@@ -6,7 +6,8 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from cyclist_state_ros.core.collision_metrics import HORIZONS_S, SequenceResult
+from cyclist_state_ros.core.collision_metrics import (HORIZONS_S, SequenceResult,
+                                                    probability_calibration)
 
 
 def _pyplot():
@@ -57,13 +58,14 @@ def plot_overlap_curves(curves: Mapping[str, Sequence[dict]], path: Path,
 
 def plot_collision_evaluation(results: Mapping[str, Sequence[SequenceResult]], path: Path,
                               min_lead_s: float = 1.0, title: str = '') -> Path:
-    """Three panels per filter: warning lead times of the colliding cyclists (misses counted in
-    the legend), prediction error against horizon (median and 90th percentile), and the 1 s
-    error against the cyclist's range."""
+    """Four panels, each filter in its colour: warning lead times of the colliding cyclists
+    (misses counted in the legend), prediction error against horizon (median and 90th
+    percentile), the 1 s error against the cyclist's range, and the predicted collision
+    probability's calibration (observed rate against the prediction, per bin)."""
     if not results:
         raise ValueError('no results to plot')
     plt = _pyplot()
-    fig, (ax_lead, ax_horizon, ax_range) = plt.subplots(1, 3, figsize=(13, 4))
+    fig, (ax_lead, ax_horizon, ax_range, ax_calib) = plt.subplots(1, 4, figsize=(17, 4))
     colors = plt.rcParams['axes.prop_cycle'].by_key()['color']
     for k, (name, runs) in enumerate(results.items()):
         color = colors[k % len(colors)]
@@ -91,6 +93,12 @@ def plot_collision_evaluation(results: Mapping[str, Sequence[SequenceResult]], p
                        if np.any(idx == i)]
             meds = [np.median(err[idx == i]) for i in range(1, len(edges)) if np.any(idx == i)]
             ax_range.plot(centers, meds, '-', color=color, lw=2, label=f'{name} median')
+        calib = probability_calibration([o for r in runs for o in r.probability_outcomes])
+        used = [b for b in calib['bins'] if b['samples']]
+        if used:
+            ax_calib.plot([b['mean_probability'] for b in used],
+                          [b['observed_rate'] for b in used], '-o', color=color,
+                          label=f"{name}: Brier {calib['brier_score']:.3f}")
     for lead in sorted({min_lead_s, 1.5}):
         ax_lead.axvline(lead, color='grey', lw=0.8, ls='--')
     ax_lead.set(xlabel='first WARNING before contact (s)', ylabel='colliding cyclists',
@@ -99,7 +107,11 @@ def plot_collision_evaluation(results: Mapping[str, Sequence[SequenceResult]], p
                    title='predicted position error')
     ax_range.set(xlabel='cyclist range (m)', ylabel='1 s position error (m)',
                  title='1 s error by range', yscale='log')
-    for ax in (ax_lead, ax_horizon, ax_range):
+    ax_calib.plot([0.0, 1.0], [0.0, 1.0], color='grey', lw=0.8, ls='--')
+    ax_calib.set(xlabel='predicted collision probability', xlim=(0.0, 1.0), ylim=(0.0, 1.02),
+                 ylabel='observed: in the footprint within the horizon',
+                 title='probability calibration')
+    for ax in (ax_lead, ax_horizon, ax_range, ax_calib):
         ax.grid(alpha=0.3)
         if ax.get_legend_handles_labels()[0]:
             ax.legend(fontsize=7)

@@ -357,6 +357,76 @@ def test_range_buckets_split_newborn_from_settled_tracks():
     assert far['samples_track_age_1s'] == 1 and far['median_m_track_age_1s'] == pytest.approx(1.0)
 
 
+def test_probability_calibration_bins_the_predictions_against_what_happened():
+    from cyclist_state_ros.core.collision_metrics import probability_calibration
+    outcomes = [(0.0, False)] * 6 + [(0.05, True)] * 2 + [(0.55, True), (0.58, False)] \
+        + [(1.0, True)] * 3
+    calib = probability_calibration(outcomes)
+    assert calib['samples'] == 13
+    expected_brier = (2 * 0.95 ** 2 + 0.45 ** 2 + 0.58 ** 2) / 13
+    assert calib['brier_score'] == pytest.approx(expected_brier)
+    bins = calib['bins']
+    assert [b['p_low'] for b in bins] == pytest.approx([k / 10 for k in range(10)])
+    assert bins[0]['samples'] == 8 and bins[0]['observed_rate'] == pytest.approx(0.25)
+    assert bins[0]['mean_probability'] == pytest.approx(0.0125)
+    assert bins[5]['samples'] == 2 and bins[5]['observed_rate'] == pytest.approx(0.5)
+    # A probability of 1 is in the last bin, not past it; empty bins say so.
+    assert bins[9]['samples'] == 3 and bins[9]['mean_probability'] == pytest.approx(1.0)
+    assert bins[3]['samples'] == 0 and bins[3]['observed_rate'] is None
+    assert probability_calibration([]) == {'samples': 0, 'brier_score': None, 'bins': []}
+
+
+def test_state_nees_is_the_error_in_the_covariance_metric():
+    from cyclist_state_ros.core.collision_metrics import (SequenceResult, TrueCyclist, _nees,
+                                                          summarize)
+    from cyclist_state_ros.core.types import CyclistState
+    replace = dataclasses.replace
+    truth = TrueCyclist('c', 10.0, 2.0, 0.0, 3.0)  # heading 0: velocity (3, 0)
+    cov = np.diag([0.25, 0.25, 0.04, 0.04])
+    state = CyclistState('t', 10.5, 2.0, 3.2, 0.0, 0.0, 3.2, covariance=cov)
+    assert _nees(state, truth) == pytest.approx(0.5 ** 2 / 0.25 + 0.2 ** 2 / 0.04)
+    assert _nees(replace(state, covariance=np.zeros((4, 4))), truth) is None
+    assert _nees(replace(state, covariance=np.full((4, 4), np.nan)), truth) is None
+    # Errors drawn from the covariance itself: a consistent filter's numbers.
+    rng = np.random.default_rng(0)
+    draws = rng.multivariate_normal(np.zeros(4), cov, 4000)
+    nees = [_nees(CyclistState('t', 10.0 + d[0], 2.0 + d[1], 3.0 + d[2], d[3], 0.0, 3.0,
+                               covariance=cov), truth) for d in draws]
+    result = SequenceResult(name='s', scenario='crossing_clear', collides=False,
+                            state_nees=nees)
+    summary = summarize([result])['state_nees']
+    assert summary['samples'] == 4000
+    assert summary['mean'] == pytest.approx(4.0, abs=0.15)
+    assert summary['median'] == pytest.approx(3.36, abs=0.15)
+    assert summary['within_95'] == pytest.approx(0.95, abs=0.01)
+
+
+def test_a_run_records_each_prediction_with_its_outcome():
+    pytest.importorskip('cyclist_state_ros.data.synth.scenarios')
+    from cyclist_state_ros.core.camera import tdcb_default_camera
+    from cyclist_state_ros.core.collision_metrics import run_sequence, summarize
+    from cyclist_state_ros.data.collision_eval_data import scene_truth, truth_to_sequence
+    from cyclist_state_ros.data.synth.scenarios import sample_scene
+    camera = tdcb_default_camera(2048, 1024)
+    tracker_params, collision_params = load_predictor_params(None).with_filter('kalman')
+    truth = scene_truth(sample_scene('crossing_collision', 3, 60, 10.0, camera), camera)
+    seq = truth_to_sequence(truth, camera, 1.0, 0.3, np.random.default_rng(3))
+    (t_col,) = seq.collision_times.values()
+    result = run_sequence(seq, tracker_params, collision_params)
+    outcomes = result.probability_outcomes
+    assert outcomes and len(result.state_nees) >= len(outcomes)
+    # Each outcome is whether contact came within the horizon: the last ones before contact
+    # are, with the predictor sure of it; the first (contact > 3 s away) are not.
+    assert not outcomes[0][1] and outcomes[-1][1]
+    assert outcomes[-1][0] > 0.9
+    n_within = sum(hit for _, hit in outcomes)
+    frame_dt = seq.frames[1].time - seq.frames[0].time
+    assert n_within <= round(collision_params.horizon_s / frame_dt) + 1
+    summary = summarize([result])
+    assert summary['collision_probability_calibration']['samples'] == len(outcomes)
+    assert summary['state_nees']['samples'] == len(result.state_nees)
+
+
 def _first_warning(scene, filter_name, **collision_overrides):
     return next((t for t, level, _ in run_scene(scene, filter_name, **collision_overrides)
                  if level >= LEVEL_WARNING), None)

@@ -26,7 +26,7 @@ def test_overlap_curves_are_drawn_per_detector(tmp_path):
         plot_overlap_curves({'arcs': rows}, tmp_path / 'f.jpg')
 
 
-def test_collision_plot_has_three_panels_with_data(tmp_path):
+def test_collision_plot_has_four_panels_with_data(tmp_path):
     rng = np.random.default_rng(0)
     runs = []
     for k in range(6):
@@ -35,7 +35,9 @@ def test_collision_plot_has_three_panels_with_data(tmp_path):
                            position_errors={h: list(rng.uniform(0.1, 1.0, 20) * (1 + h))
                                             for h in (0.0, 1.0, 2.0)},
                            position_ranges={h: list(rng.uniform(5, 40, 20))
-                                            for h in (0.0, 1.0, 2.0)})
+                                            for h in (0.0, 1.0, 2.0)},
+                           probability_outcomes=[(float(q), bool(q > 0.5))
+                                                 for q in rng.uniform(0, 1, 20)])
         runs.append(r)
     blank = plot_collision_evaluation({'kalman': []}, tmp_path / 'blank.png')
     out = plot_collision_evaluation({'kalman': runs, 'particle': runs[1:]}, tmp_path / 'c.png',
@@ -43,7 +45,7 @@ def test_collision_plot_has_three_panels_with_data(tmp_path):
     image, empty = read_png(out), read_png(blank)
     assert image.shape == empty.shape
     # The same axes with data drawn differ from the empty ones in every panel.
-    thirds = np.array_split(np.abs(image.astype(int) - empty.astype(int)).sum(axis=2), 3, axis=1)
-    assert all((part > 0).mean() > 0.002 for part in thirds)
+    panels = np.array_split(np.abs(image.astype(int) - empty.astype(int)).sum(axis=2), 4, axis=1)
+    assert all((part > 0).mean() > 0.002 for part in panels)
     with pytest.raises(ValueError, match='no results'):
         plot_collision_evaluation({}, tmp_path / 'none.png')

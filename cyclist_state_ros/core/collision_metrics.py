@@ -20,7 +20,7 @@ from cyclist_state_ros.core.camera import CameraModel
 from cyclist_state_ros.core.collision import CollisionParams, CollisionPredictor
 from cyclist_state_ros.core.ego import EgoVehicle
 from cyclist_state_ros.core.tracking import CyclistTracker, FrameInput, StepResult, TrackerParams
-from cyclist_state_ros.core.types import LEVEL_WARNING, CollisionWarning
+from cyclist_state_ros.core.types import LEVEL_WARNING, CollisionWarning, CyclistState
 from cyclist_state_ros.core.wheel_geometry import wrap_angle
 
 HORIZONS_S = (0.0, 1.0, 2.0)
@@ -30,6 +30,11 @@ NEAR_RANGE_M = 20.0
 SETTLED_AGE_S = 1.0
 # Range buckets (m, from base_link) of the 1 s position error, reported beside the overall one.
 RANGE_BUCKETS_M = (0.0, 10.0, 20.0, 40.0, math.inf)
+# Bins of the predicted collision probability for its calibration table (the last one holds 1).
+PROBABILITY_BINS = tuple(k / 10 for k in range(11))
+# 95 % point of chi-square with 4 degrees of freedom: a consistent filter's (x, y, vx, vy) error
+# falls inside its covariance's ellipsoid of this size 95 % of the time.
+CHI2_4DOF_95 = 9.4877
 
 
 @dataclass
@@ -87,6 +92,12 @@ class SequenceResult:
     heading_errors_deg: list[float] = field(default_factory=list)
     speed_errors: list[float] = field(default_factory=list)
     update_ms: list[float] = field(default_factory=list)  # per frame, per cyclist
+    # Per matched track and frame before contact: the predicted collision probability and
+    # whether the true cyclist did enter the footprint within the prediction horizon.
+    probability_outcomes: list[tuple[float, bool]] = field(default_factory=list)
+    # Per matched track and frame before contact: the state's error against the truth
+    # squared in its own covariance's metric (x, y, vx, vy), the NEES.
+    state_nees: list[float] = field(default_factory=list)
     max_level: int = 0
     notes: list[str] = field(default_factory=list)
 
@@ -169,6 +180,13 @@ def run_sequence(seq: EvalSequence, tracker_params: TrackerParams,
                     warned_clear.add(c.trackid)
             if t_col is not None and f.time > t_col:
                 continue  # after contact the state is no longer the point
+            if w is not None:
+                result.probability_outcomes.append(
+                    (w.probability, t_col is not None
+                     and t_col - f.time <= collision_params.horizon_s))
+            nees = _nees(s, c)
+            if nees is not None:
+                result.state_nees.append(nees)
             result.heading_errors_deg.append(abs(math.degrees(float(wrap_angle(s.heading
                                                                                - c.heading)))))
             result.speed_errors.append(abs(s.speed - c.speed))
@@ -198,6 +216,41 @@ def run_sequence(seq: EvalSequence, tracker_params: TrackerParams,
         result.lead_times[trackid] = None if t_warn is None else t_col - t_warn
     result.cyclist_false_alarms = len(warned_clear)
     return result
+
+
+def _nees(state: CyclistState, truth: TrueCyclist) -> float | None:
+    """The state's (x, y, vx, vy) error squared in its covariance's metric; None when that
+    covariance is singular or not finite."""
+    error = np.array([state.x - truth.x, state.y - truth.y,
+                      state.vx - truth.speed * math.cos(truth.heading),
+                      state.vy - truth.speed * math.sin(truth.heading)])
+    cov = np.asarray(state.covariance, dtype=float)
+    if cov.shape != (4, 4) or not np.all(np.isfinite(cov)):
+        return None
+    try:
+        value = float(error @ np.linalg.solve(cov, error))
+    except np.linalg.LinAlgError:
+        return None
+    return value if math.isfinite(value) and value >= 0.0 else None
+
+
+def probability_calibration(outcomes: list[tuple[float, bool]]) -> dict:
+    """Brier score and a reliability table of predicted collision probabilities against what
+    happened: per bin the count, the mean predicted probability and the observed rate."""
+    if not outcomes:
+        return {'samples': 0, 'brier_score': None, 'bins': []}
+    p = np.array([q for q, _ in outcomes], dtype=float)
+    hit = np.array([o for _, o in outcomes], dtype=float)
+    edges = np.array(PROBABILITY_BINS)
+    index = np.clip(np.searchsorted(edges, p, side='right') - 1, 0, len(edges) - 2)
+    bins = []
+    for k in range(len(edges) - 1):
+        inside = index == k
+        n = int(inside.sum())
+        bins.append({'p_low': float(edges[k]), 'p_high': float(edges[k + 1]), 'samples': n,
+                     'mean_probability': float(p[inside].mean()) if n else None,
+                     'observed_rate': float(hit[inside].mean()) if n else None})
+    return {'samples': len(p), 'brier_score': float(np.mean((p - hit) ** 2)), 'bins': bins}
 
 
 def _median(values: list[float]) -> float | None:
@@ -254,11 +307,20 @@ def summarize(results: list[SequenceResult], min_lead_s: float = 1.0) -> dict:
     heading = [e for r in results for e in r.heading_errors_deg]
     speed = [e for r in results for e in r.speed_errors]
     ms = [m for r in results for m in r.update_ms]
+    nees = np.array([v for r in results for v in r.state_nees])
     out.update({
         'heading_error_median_deg': _median(heading),
         'speed_error_median_mps': _median(speed),
         'ms_per_update': float(np.mean(ms)) if ms else None,
         'ms_per_update_p95': float(np.percentile(ms, 95)) if ms else None,
+        'collision_probability_calibration': probability_calibration(
+            [o for r in results for o in r.probability_outcomes]),
+        # A consistent filter: mean 4, median 3.36, 95 % within CHI2_4DOF_95. Less: its
+        # covariance is wider than its errors are; more: narrower.
+        'state_nees': {'samples': len(nees),
+                       'mean': float(nees.mean()) if len(nees) else None,
+                       'median': float(np.median(nees)) if len(nees) else None,
+                       'within_95': float(np.mean(nees <= CHI2_4DOF_95)) if len(nees) else None},
         'missed': sorted(f'{r.name}:{tid}' for r in results for tid, lt in r.lead_times.items()
                          if lt is None or lt < min_lead_s),
         'false_alarms': sorted(r.name for r in clear_sequences if r.false_alarm),
