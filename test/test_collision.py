@@ -384,7 +384,8 @@ def test_state_nees_is_the_error_in_the_covariance_metric():
     truth = TrueCyclist('c', 10.0, 2.0, 0.0, 3.0)  # heading 0: velocity (3, 0)
     cov = np.diag([0.25, 0.25, 0.04, 0.04])
     state = CyclistState('t', 10.5, 2.0, 3.2, 0.0, 0.0, 3.2, covariance=cov)
-    assert _nees(state, truth) == pytest.approx(0.5 ** 2 / 0.25 + 0.2 ** 2 / 0.04)
+    position, velocity = 0.5 ** 2 / 0.25, 0.2 ** 2 / 0.04
+    assert _nees(state, truth) == pytest.approx((position + velocity, position, velocity))
     assert _nees(replace(state, covariance=np.zeros((4, 4))), truth) is None
     assert _nees(replace(state, covariance=np.full((4, 4), np.nan)), truth) is None
     # Errors drawn from the covariance itself: a consistent filter's numbers.
@@ -396,9 +397,20 @@ def test_state_nees_is_the_error_in_the_covariance_metric():
                             state_nees=nees)
     summary = summarize([result])['state_nees']
     assert summary['samples'] == 4000
-    assert summary['mean'] == pytest.approx(4.0, abs=0.15)
-    assert summary['median'] == pytest.approx(3.36, abs=0.15)
-    assert summary['within_95'] == pytest.approx(0.95, abs=0.01)
+    assert summary['state']['mean'] == pytest.approx(4.0, abs=0.15)
+    assert summary['state']['median'] == pytest.approx(3.36, abs=0.15)
+    for part in ('position', 'velocity'):
+        assert summary[part]['mean'] == pytest.approx(2.0, abs=0.1)
+        assert summary[part]['median'] == pytest.approx(1.39, abs=0.1)
+    for part in ('state', 'position', 'velocity'):
+        assert summary[part]['within_95'] == pytest.approx(0.95, abs=0.01)
+    # A covariance twice the errors' std: the errors look four times too small.
+    wide = [_nees(CyclistState('t', 10.0 + d[0], 2.0 + d[1], 3.0 + d[2], d[3], 0.0, 3.0,
+                               covariance=4.0 * cov), truth) for d in draws]
+    result = SequenceResult(name='s', scenario='crossing_clear', collides=False,
+                            state_nees=wide)
+    assert summarize([result])['state_nees']['state']['mean'] == pytest.approx(1.0, abs=0.05)
+    assert summarize([])['state_nees']['position']['median'] is None
 
 
 def test_a_run_records_each_prediction_with_its_outcome():

@@ -166,12 +166,14 @@ def run(args: argparse.Namespace) -> int:
     print(f"{'metric':40s}" + ''.join(f'{n:>12s}' for n in filters))
     for k in keys:
         print(f'{k:40s}' + ''.join(f'{fmt(summary[n].get(k)):>12s}' for n in filters))
-    # Is the filter's uncertainty, and the probability drawn from it, what the errors are?
-    nested = [('collision_probability_brier', 'collision_probability_calibration', 'brier_score'),
-              ('state_nees_median (consistent: 3.36)', 'state_nees', 'median'),
-              ('state_nees_within_95 (consistent: 0.95)', 'state_nees', 'within_95')]
-    for label, group, k in nested:
-        print(f'{label:40s}' + ''.join(f'{fmt(summary[n][group][k]):>12s}' for n in filters))
+    # Is the filter's uncertainty, and the probability drawn from it, what the errors are? A
+    # consistent filter: NEES median 3.36 of the 4-dof state, 95 % within the 95 % ellipsoids.
+    nested = [('collision_probability_brier', ('collision_probability_calibration', 'brier_score')),
+              ('state_nees_median', ('state_nees', 'state', 'median')),
+              ('position_nees_within_95', ('state_nees', 'position', 'within_95')),
+              ('velocity_nees_within_95', ('state_nees', 'velocity', 'within_95'))]
+    for label, path in nested:
+        print(f'{label:40s}' + ''.join(f'{fmt(_dig(summary[n], path)):>12s}' for n in filters))
     for n in filters:
         if summary[n]['false_alarms']:
             print(f"{n}: false alarms in {', '.join(summary[n]['false_alarms'])}")
@@ -199,6 +201,12 @@ def run(args: argparse.Namespace) -> int:
                                   f'{source}, {args.source} ellipses')
         print(f'wrote {args.plot}')
     return 130 if interrupted else 0
+
+
+def _dig(summary: dict, path: tuple[str, ...]):
+    for key in path:
+        summary = summary[key]
+    return summary
 
 
 def _file_stem(name: str) -> str:

@@ -32,9 +32,10 @@ SETTLED_AGE_S = 1.0
 RANGE_BUCKETS_M = (0.0, 10.0, 20.0, 40.0, math.inf)
 # Bins of the predicted collision probability for its calibration table (the last one holds 1).
 PROBABILITY_BINS = tuple(k / 10 for k in range(11))
-# 95 % point of chi-square with 4 degrees of freedom: a consistent filter's (x, y, vx, vy) error
-# falls inside its covariance's ellipsoid of this size 95 % of the time.
-CHI2_4DOF_95 = 9.4877
+# 95 % points of chi-square with 4 and 2 degrees of freedom: a consistent filter's (x, y, vx, vy)
+# error, or its position's or velocity's, falls inside its covariance's ellipsoid of this size
+# 95 % of the time.
+CHI2_95 = {4: 9.4877, 2: 5.9915}
 
 
 @dataclass
@@ -96,8 +97,8 @@ class SequenceResult:
     # whether the true cyclist did enter the footprint within the prediction horizon.
     probability_outcomes: list[tuple[float, bool]] = field(default_factory=list)
     # Per matched track and frame before contact: the state's error against the truth
-    # squared in its own covariance's metric (x, y, vx, vy), the NEES.
-    state_nees: list[float] = field(default_factory=list)
+    # squared in its own covariance's metric (the NEES), of (x, y, vx, vy), (x, y), (vx, vy).
+    state_nees: list[tuple[float, float, float]] = field(default_factory=list)
     max_level: int = 0
     notes: list[str] = field(default_factory=list)
 
@@ -218,9 +219,9 @@ def run_sequence(seq: EvalSequence, tracker_params: TrackerParams,
     return result
 
 
-def _nees(state: CyclistState, truth: TrueCyclist) -> float | None:
-    """The state's (x, y, vx, vy) error squared in its covariance's metric; None when that
-    covariance is singular or not finite."""
+def _nees(state: CyclistState, truth: TrueCyclist) -> tuple[float, float, float] | None:
+    """The state's error squared in its covariance's metric: of (x, y, vx, vy), of the
+    position and of the velocity; None when that covariance is singular or not finite."""
     error = np.array([state.x - truth.x, state.y - truth.y,
                       state.vx - truth.speed * math.cos(truth.heading),
                       state.vy - truth.speed * math.sin(truth.heading)])
@@ -228,10 +229,25 @@ def _nees(state: CyclistState, truth: TrueCyclist) -> float | None:
     if cov.shape != (4, 4) or not np.all(np.isfinite(cov)):
         return None
     try:
-        value = float(error @ np.linalg.solve(cov, error))
+        values = tuple(float(e @ np.linalg.solve(c, e)) for e, c in (
+            (error, cov), (error[:2], cov[:2, :2]), (error[2:], cov[2:, 2:])))
     except np.linalg.LinAlgError:
         return None
-    return value if math.isfinite(value) and value >= 0.0 else None
+    return values if all(math.isfinite(v) and v >= 0.0 for v in values) else None
+
+
+def nees_summary(values: list[tuple[float, float, float]]) -> dict:
+    """Mean, median and share within the 95 % ellipsoid of each NEES. A consistent filter's
+    state (4 dof): 4, 3.36, 0.95; position or velocity (2 dof): 2, 1.39, 0.95. Less: its
+    covariance is wider than its errors are; more: narrower."""
+    out: dict = {'samples': len(values)}
+    a = np.array(values, dtype=float).reshape(-1, 3)
+    for k, (name, dof) in enumerate((('state', 4), ('position', 2), ('velocity', 2))):
+        v = a[:, k]
+        out[name] = {'mean': float(v.mean()) if len(v) else None,
+                     'median': float(np.median(v)) if len(v) else None,
+                     'within_95': float(np.mean(v <= CHI2_95[dof])) if len(v) else None}
+    return out
 
 
 def probability_calibration(outcomes: list[tuple[float, bool]]) -> dict:
@@ -307,7 +323,6 @@ def summarize(results: list[SequenceResult], min_lead_s: float = 1.0) -> dict:
     heading = [e for r in results for e in r.heading_errors_deg]
     speed = [e for r in results for e in r.speed_errors]
     ms = [m for r in results for m in r.update_ms]
-    nees = np.array([v for r in results for v in r.state_nees])
     out.update({
         'heading_error_median_deg': _median(heading),
         'speed_error_median_mps': _median(speed),
@@ -315,12 +330,7 @@ def summarize(results: list[SequenceResult], min_lead_s: float = 1.0) -> dict:
         'ms_per_update_p95': float(np.percentile(ms, 95)) if ms else None,
         'collision_probability_calibration': probability_calibration(
             [o for r in results for o in r.probability_outcomes]),
-        # A consistent filter: mean 4, median 3.36, 95 % within CHI2_4DOF_95. Less: its
-        # covariance is wider than its errors are; more: narrower.
-        'state_nees': {'samples': len(nees),
-                       'mean': float(nees.mean()) if len(nees) else None,
-                       'median': float(np.median(nees)) if len(nees) else None,
-                       'within_95': float(np.mean(nees <= CHI2_4DOF_95)) if len(nees) else None},
+        'state_nees': nees_summary([v for r in results for v in r.state_nees]),
         'missed': sorted(f'{r.name}:{tid}' for r in results for tid, lt in r.lead_times.items()
                          if lt is None or lt < min_lead_s),
         'false_alarms': sorted(r.name for r in clear_sequences if r.false_alarm),
