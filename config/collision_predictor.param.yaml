@@ -21,6 +21,7 @@
       wheel_diameter_max: 0.74       # tyre outer diameter prior, upper end (m) [0.3, 1]
       ellipse_noise_px: 1.0          # std of each fitted ellipse parameter (px) [0.1, 10]
       box_ellipse_noise_frac: 0.1    # std of a detection box's inscribed ellipse's parameters (support 0; no lean cue), fraction of its semi-major [0.01, 1]
+      support_noise_px: 2.0          # a fit's centre and semi-major std grows to this times its missing support, 1 - support (px; ellipse_noise_px at least) [0, 20]
       pitch_sigma: 0.001             # std of the camera pitch to the road (rad) [0, 0.05]
       model_sigma: 0.05              # extra ground-point std for model error (m) [0, 1]
       size_error_frames: 10.0        # frames the diameter prior's error is correlated over (variance factor) [1, 100]

@@ -574,3 +574,28 @@ def test_innovation_likelihood_is_filterpys_without_scipy():
     # Far out in the tail it stays positive, as filterpy's does (the IMM divides by the sum).
     kf.update(np.array([1e4, 1e4]), R=np.eye(2) * 1e-3)
     assert innovation_likelihood(kf) > 0.0
+
+
+def test_the_fitters_support_reaches_the_tracker_and_widens_its_state():
+    from dataclasses import replace
+    from cyclist_state_ros.core.types import WheelEllipse
+    scene = straight_scene((22.0, -8.0), math.pi / 2, 4.0, ego_speed=6.0, duration=1.5,
+                           noise_px=0.0, seed=3)
+    first = scene.frames[0].frame
+    wheels = [WheelEllipse(e, 0.3, 0.2, wheel=int(label))
+              for e, label in zip(first.ellipses, first.labels)]
+    frame = FrameInput.from_wheels(wheels)
+    assert np.allclose(frame.support, 0.3) and not frame.from_box.any()
+    assert list(frame.labels) == list(first.labels)
+
+    def last_covariance(support):
+        tracker = CyclistTracker()
+        for f in scene.frames:
+            step = tracker.step(f.time, replace(f.frame, support=support(f.frame)),
+                                scene.camera, scene.ego_speed, scene.ego_yaw_rate)
+        return step.states[0].covariance
+
+    full = last_covariance(lambda fr: None)
+    weak = last_covariance(lambda fr: np.full(len(fr.ellipses), 0.3))
+    # Fits backed by 30 % of their outline (2 x 0.7 = 1.4 px against 1 px): a wider position.
+    assert np.trace(weak[:2, :2]) > 1.3 * np.trace(full[:2, :2])

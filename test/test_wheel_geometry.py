@@ -305,3 +305,33 @@ def test_a_box_ellipse_is_trusted_less_and_says_nothing_of_the_lean():
     assert np.allclose(alone.cov[0], both.cov[0]) and np.allclose(alone.xy[0], both.xy[0])
     with pytest.raises(ValueError, match='from_box has 1 entries for 2 ellipses'):
         wheels_on_ground([e, e], CAM, EXACT, from_box=np.array([True]))
+
+
+def test_a_fit_backed_by_less_of_its_outline_is_placed_less_surely():
+    e = wheel(15.0, 3.0, 1.4)
+    params = WheelGeometryParams(ellipse_noise_px=1.0, support_noise_px=2.0)
+    w = wheels_on_ground([e] * 4, CAM, params, support=np.array([1.0, 0.6, 0.3, 0.1]))
+    assert w.valid.all()
+    spread = [np.trace(c) for c in w.cov]
+    # Down to 1 - 1 / 2 = 0.5 support the floor holds; below, the pixel std is 2 (1 - s).
+    assert spread[1] == pytest.approx(spread[0])
+    assert spread[0] < spread[2] < spread[3]
+    # The same ellipse, about the same point (the contact and size estimates' weights move).
+    assert np.allclose(w.xy, w.xy[0], atol=0.05)
+    # Its shape is measured as well as before: the lean and the axis ratio keep their noise.
+    assert np.allclose(w.tilt_sigma, w.tilt_sigma[0])
+    assert np.allclose(w.ratio_sigma, w.ratio_sigma[0])
+    # No support (ground truth) is full support; 0 turns the growth off.
+    alone = wheels_on_ground([e], CAM, params)
+    assert np.allclose(alone.cov[0], w.cov[0])
+    flat = wheels_on_ground([e], CAM, replace(params, support_noise_px=0.0),
+                            support=np.array([0.3]))
+    assert np.allclose(flat.cov[0], w.cov[0])
+    # A box's inscribed ellipse keeps its own noise whatever support it carries (0).
+    boxed = wheels_on_ground([e, e], CAM, params, from_box=np.array([True, True]),
+                             support=np.array([0.0, 1.0]))
+    assert np.allclose(boxed.cov[0], boxed.cov[1])
+    with pytest.raises(ValueError, match='support has 1 entries for 2 ellipses'):
+        wheels_on_ground([e, e], CAM, params, support=np.array([1.0]))
+    with pytest.raises(ValueError, match='support_noise_px'):
+        WheelGeometryParams(support_noise_px=-1.0)

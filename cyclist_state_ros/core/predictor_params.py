@@ -47,6 +47,9 @@ PARAMETERS: list[ParamSpec] = [
     _p('geometry', 'box_ellipse_noise_frac', 0.01, 1.0,
        "std of a detection box's inscribed ellipse's parameters (support 0; no lean cue), "
        'as a fraction of its semi-major'),
+    _p('geometry', 'support_noise_px', 0.0, 20.0,
+       "a fit's centre and semi-major std grows to this times its missing support, "
+       '1 - support (px; ellipse_noise_px at least)'),
     _p('geometry', 'pitch_sigma', 0.0, 0.05, 'std of the camera pitch to the road (rad)'),
     _p('geometry', 'model_sigma', 0.0, 1.0, 'extra ground-point std for model error (m)'),
     _p('geometry', 'size_error_frames', 1.0, 100.0,

@@ -984,20 +984,23 @@ def _slope(history, window: int, min_span_s: float) -> tuple[float, float]:
 
 @dataclass
 class FrameInput:
-    """One frame's wheel ellipses with the optional front/rear labels, detector groups and
-    which of them are detection boxes' inscribed ellipses (WheelEllipse.from_box)."""
+    """One frame's wheel ellipses with the optional front/rear labels, detector groups,
+    which of them are detection boxes' inscribed ellipses (WheelEllipse.from_box) and the
+    fitter's support of each (None: exact outlines, as the ground truth's)."""
 
     ellipses: list[Ellipse]
     labels: np.ndarray | None = None
     groups: np.ndarray | None = None
     from_box: np.ndarray | None = None
+    support: np.ndarray | None = None
 
     @classmethod
     def from_wheels(cls, wheels: list[WheelEllipse]) -> 'FrameInput':
         """What the ellipse fitter publishes, as the tracker takes it."""
         return cls([w.ellipse for w in wheels], np.array([w.wheel for w in wheels], int),
                    np.array([w.cyclist_index for w in wheels], int),
-                   np.array([w.from_box for w in wheels], bool))
+                   np.array([w.from_box for w in wheels], bool),
+                   np.array([w.support for w in wheels], float))
 
 
 @dataclass
@@ -1051,7 +1054,8 @@ class CyclistTracker:
                 track.filter.predict(dt)
         self.last_time = time
 
-        wheels = wheels_on_ground(frame.ellipses, camera, self.params.geometry, frame.from_box)
+        wheels = wheels_on_ground(frame.ellipses, camera, self.params.geometry, frame.from_box,
+                                  frame.support)
         rejected = [f'ellipse {i}: {r}' for i, r in enumerate(wheels.reason) if r]
         measurements = pair_wheels(wheels, frame.labels, frame.groups, self.params.pairing)
 

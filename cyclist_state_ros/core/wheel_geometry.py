@@ -48,6 +48,16 @@ class WheelGeometryParams:
     # (w/h < 0.35) on the validation split: bottom edge and half height off by 0.10 and 0.105
     # semi-majors (robust std; 0.36 px for boxes under 25 px tall at 1024 px, 3.2-3.5 px over 60).
     box_ellipse_noise_frac: float = 0.1
+    # A fit backed by less of its outline places it less well: the std of its centre and
+    # semi-major (the position's cues) is max(ellipse_noise_px, support_noise_px x (1 -
+    # support)), px per unit of missing support; its tilt and axis ratio keep ellipse_noise_px.
+    # 0-20; 0: every fit ellipse_noise_px. The shipped detector + fitter on the validation
+    # split (317 fits), robust std per parameter: the lowest point's / sqrt 2 and the
+    # semi-major's 0.2 px at support 0.94, 0.3-0.5 at 0.7-0.8, 1.0-1.7 at 0.47, 1.6-2.0 at
+    # 0.40; the tilt (angle x semi-major) 0.2-0.7 px and the semi-minor 0.4-0.7 px at any.
+    # Those errors say about 3.5 under the 1 px floor; 3.5 cost the sample bag's crossing
+    # rider its warning (a new track's heading update went wrong on it), 2 was never worse.
+    support_noise_px: float = 2.0
     # Std of the camera pitch relative to the road (vehicle pitching, road slope), rad. 0-0.05.
     pitch_sigma: float = 0.001
     # Extra ground-point std for model error (flat road assumption, tangent-point offset), m. 0-1.
@@ -73,6 +83,8 @@ class WheelGeometryParams:
                      'min_semi_major_px'):
             if not getattr(self, name) > 0:
                 raise ValueError(f'{name} must be positive, got {getattr(self, name)}')
+        if self.support_noise_px < 0:
+            raise ValueError(f'support_noise_px must be >= 0, got {self.support_noise_px}')
         if self.pitch_sigma < 0 or self.model_sigma < 0:
             raise ValueError('pitch_sigma and model_sigma must be >= 0')
         if self.tyre_width < 0 or self.tyre_width_sigma < 0:
@@ -248,17 +260,24 @@ def _information_fuse(xa: np.ndarray, pa: np.ndarray, xb: np.ndarray,
 
 def wheels_on_ground(ellipses: list[Ellipse], camera: CameraModel,
                      params: WheelGeometryParams = WheelGeometryParams(),
-                     from_box: np.ndarray | None = None) -> WheelsOnGround:
+                     from_box: np.ndarray | None = None,
+                     support: np.ndarray | None = None) -> WheelsOnGround:
     """Ground points, covariances and heading cues of the wheels behind the ellipses.
 
     from_box: (N,) bool, True where the ellipse is a detection box's inscribed one (pixel noise
-    box_ellipse_noise_frac of its semi-major, no lean cue)."""
+    box_ellipse_noise_frac of its semi-major, no lean cue). support: (N,) the fitter's support
+    of each ellipse (pixel noise grows as it falls, support_noise_px); None: exact outlines
+    with ellipse_noise_px of noise (ground truth)."""
     e = _ellipse_arrays(ellipses)
     n = len(e)
     boxed = (np.zeros(n, dtype=bool) if from_box is None
              else np.asarray(from_box, dtype=bool).reshape(-1))
     if len(boxed) != n:
         raise ValueError(f'from_box has {len(boxed)} entries for {n} ellipses')
+    backed = (np.ones(n) if support is None
+              else np.asarray(support, dtype=float).reshape(-1))
+    if len(backed) != n:
+        raise ValueError(f'support has {len(backed)} entries for {n} ellipses')
     reason = [''] * n
     finite = np.all(np.isfinite(e), axis=1)
     for i in np.flatnonzero(~finite):
@@ -271,9 +290,12 @@ def wheels_on_ground(ellipses: list[Ellipse], camera: CameraModel,
     safe[small, 2:4] = 10.0
     ok = finite & ~small
 
-    # A box's inscribed ellipse is never trusted more than a fit.
+    # A box's inscribed ellipse is never trusted more than a fit. place_px: the std of the
+    # centre and semi-major, which a fit backed by less of its outline gets less right.
     sigma_px = np.where(boxed, np.maximum(params.box_ellipse_noise_frac * safe[:, 2],
                                           params.ellipse_noise_px), params.ellipse_noise_px)
+    missing = np.clip(1.0 - np.nan_to_num(backed, nan=0.0), 0.0, 1.0)
+    place_px = np.where(boxed, sigma_px, np.maximum(sigma_px, params.support_noise_px * missing))
     # (a) ground contact of the lowest image point, Jacobian by finite differences (one call).
     lowest = _lowest_points(safe)
     step = 0.5
@@ -287,8 +309,8 @@ def wheels_on_ground(ellipses: list[Ellipse], camera: CameraModel,
     jac = np.stack([(gu - g0) / step, (gv - g0) / step], axis=-1)  # (N, 2 ground, 2 pixel)
     # Lowest point = centre + half height: both noisy; pitch shifts v by fy * pitch error.
     pix_cov = np.zeros((n, 2, 2))
-    pix_cov[:, 0, 0] = 2.0 * sigma_px ** 2
-    pix_cov[:, 1, 1] = 2.0 * sigma_px ** 2 + (camera.fy * params.pitch_sigma) ** 2
+    pix_cov[:, 0, 0] = 2.0 * place_px ** 2
+    pix_cov[:, 1, 1] = 2.0 * place_px ** 2 + (camera.fy * params.pitch_sigma) ** 2
     contact_cov = jac @ pix_cov @ np.swapaxes(jac, 1, 2) + params.model_sigma ** 2 * np.eye(2)
 
     # (b) apparent size: pull the image ellipse back onto the plane perpendicular to the ray.
@@ -320,9 +342,9 @@ def wheels_on_ground(ellipses: list[Ellipse], camera: CameraModel,
     # The diameter prior's error is the same in every frame of one bicycle: inflate it so a
     # filter averaging frames does not treat it as independent noise.
     rel_sigma = np.hypot(r_sigma / r_mean * math.sqrt(params.size_error_frames),
-                         sigma_px / safe[:, 2])
+                         place_px / safe[:, 2])
     along_sigma = dist * horiz * rel_sigma
-    across_sigma = dist * sigma_px / camera.fx
+    across_sigma = dist * place_px / camera.fx
     across_dir = np.stack([-bearing_dir[:, 1], bearing_dir[:, 0]], axis=1)
     size_cov = (along_sigma[:, None, None] ** 2 * bearing_dir[:, :, None] * bearing_dir[:, None, :]
                 + across_sigma[:, None, None] ** 2 * across_dir[:, :, None] * across_dir[:, None, :]
