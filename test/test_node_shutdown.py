@@ -41,4 +41,6 @@ def test_a_shutdown_that_hangs_still_ends_the_process():
     done = _run(HANG)
     assert done.returncode == 1
     assert 'shutdown did not finish within' in done.stderr
+    # The stack of the thread that hung, for whoever reads the node's log.
+    assert 'File "<string>", line 5 in <module>' in done.stderr  # HANG's time.sleep(30)
     assert time.monotonic() - start < 20

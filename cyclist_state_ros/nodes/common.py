@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from collections import Counter, deque
 from contextlib import contextmanager
+import faulthandler
 import os
 import sys
 import threading
@@ -248,8 +249,10 @@ class StageDiagnostics:
 # --- main -----------------------------------------------------------------------------------
 
 # A node process still shutting down this long after its spin ended exits anyway: tearing down
-# DDS can block (e.g. on a peer that died with the launcher), and no node may outlive it.
-SHUTDOWN_GRACE_S = 10.0
+# DDS can block (e.g. on a peer that died with the launcher), and no node may outlive it. Half
+# of the graph's own stop timeout (graph.NodeGraph.stop, 10 s): a node that hangs says where
+# before its launcher kills it.
+SHUTDOWN_GRACE_S = 5.0
 
 
 @contextmanager
@@ -276,7 +279,9 @@ def node_session(make_node: Callable[[], Node], args: list[str] | None = None) -
 def _exit_if_shutdown_hangs(grace_s: float) -> None:
     """Arm a daemon timer that ends the process after grace_s (it dies with a prompt exit)."""
     def force_exit() -> None:
-        sys.stderr.write(f'shutdown did not finish within {grace_s:.0f} s; exiting\n')
+        sys.stderr.write(f'shutdown did not finish within {grace_s:.0f} s; exiting; where each '
+                         'thread was:\n')
+        faulthandler.dump_traceback(file=sys.stderr, all_threads=True)
         sys.stderr.flush()
         os._exit(1)
     timer = threading.Timer(grace_s, force_exit)
