@@ -50,6 +50,7 @@
       manoeuvre_switch_prob: 0.02    # Kalman IMM and particle modes: model switch probability per frame [0.001, 0.5]
       turn_accel_sigma: 0.05         # white turn-rate noise (rad/s^2/sqrt(s)) [0.001, 5]
       particle_turn_accel_sigma: 0.1   # particle filter white turn-rate noise (rad/s^2/sqrt(s)) [0.001, 5]
+      particle_outlier_prob: 0.05    # particle filter: chance that a position from fitted ellipses is an outlier (the likelihood's floor, at 3 std; ground truth none) [0, 0.5]
       init_speed_sigma: 3.0          # prior std of a new track's speed (m/s) [0.1, 20]
       init_across_speed_sigma: 0.3   # least prior speed std across a new track's measured heading (m/s) [0.01, 20]
       max_heading_sigma_for_prior: 0.5  # a noisier measured heading does not shape a new track's velocity prior (rad) [0, 3.2]

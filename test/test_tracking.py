@@ -599,3 +599,62 @@ def test_the_fitters_support_reaches_the_tracker_and_widens_its_state():
     weak = last_covariance(lambda fr: np.full(len(fr.ellipses), 0.3))
     # Fits backed by 30 % of their outline (2 x 0.7 = 1.4 px against 1 px): a wider position.
     assert np.trace(weak[:2, :2]) > 1.3 * np.trace(full[:2, :2])
+
+
+def test_one_wild_fitted_position_does_not_collapse_the_particle_cloud():
+    """A steady rider along +x; one frame's position 2 m off across its path (a wrong fit).
+    With the likelihood's floor the cloud barely moves and keeps its spread; a plain Gaussian
+    (outlier_prob 0, as for ground truth's exact outlines) jumps toward it."""
+    from dataclasses import replace
+    from cyclist_state_ros.core.tracking import CoordinatedTurnParticle
+
+    def after_wild(outlier_prob):
+        params = FilterParams(filter='particle', heading_update=False)
+        rng = np.random.default_rng(4)
+        filt = CoordinatedTurnParticle(_position_measurement((10.0, 0.0), 0.1), params,
+                                       np.random.default_rng(5))
+        x = 10.0
+        for _ in range(21):
+            x += 0.4
+            filt.predict(0.1)
+            wild = _ == 20
+            xy = (x, 2.0) if wild else (x + rng.normal(0, 0.1), rng.normal(0, 0.1))  # 20 std off
+            filt.update(replace(_position_measurement(xy, 0.1), outlier_prob=outlier_prob))
+        mean, cov = filt.mean_cov()
+        return abs(mean[1]), math.sqrt(cov[1, 1])
+
+    robust_offset, robust_spread = after_wild(0.05)
+    plain_offset, _ = after_wild(0.0)
+    assert robust_offset < 0.3 < plain_offset
+    assert robust_spread > 0.01  # still a cloud, not a few copies
+    with pytest.raises(ValueError, match='particle_outlier_prob'):
+        FilterParams(particle_outlier_prob=1.0)
+
+
+def test_only_positions_from_fitted_ellipses_may_be_outliers():
+    from dataclasses import replace
+    import cyclist_state_ros.core.tracking as tracking
+    scene = straight_scene((22.0, -8.0), math.pi / 2, 4.0, ego_speed=6.0, duration=0.3,
+                           noise_px=0.0, seed=3)
+    original = tracking.CoordinatedTurnParticle.update
+
+    def outlier_probs(support):
+        """What the particle filter was told of each update's position."""
+        seen = []
+
+        def record(self, meas):
+            seen.append(meas.outlier_prob)
+            original(self, meas)
+        tracking.CoordinatedTurnParticle.update = record
+        try:
+            tracker = CyclistTracker(TrackerParams(filter=FilterParams(filter='particle')))
+            for f in scene.frames:
+                frame = f.frame if support is None else replace(
+                    f.frame, support=np.full(len(f.frame.ellipses), support))
+                tracker.step(f.time, frame, scene.camera, scene.ego_speed, scene.ego_yaw_rate)
+        finally:
+            tracking.CoordinatedTurnParticle.update = original
+        return set(seen)
+
+    assert outlier_probs(None) == {0.0}  # ground truth's exact outlines
+    assert outlier_probs(1.0) == {FilterParams().particle_outlier_prob} == {0.05}

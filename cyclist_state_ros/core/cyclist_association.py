@@ -90,6 +90,9 @@ class CyclistMeasurement:
     wheel_tilt: np.ndarray = field(default_factory=lambda: np.zeros(0))
     wheel_tilt_sigma: np.ndarray = field(default_factory=lambda: np.zeros(0))
     wheel_lean_basis: np.ndarray = field(default_factory=lambda: np.zeros((0, 3, 2)))
+    # Chance that xy is an outlier (a wrong fit or pairing): the tracker's
+    # filter.particle_outlier_prob for positions from fitted ellipses, 0 for exact outlines.
+    outlier_prob: float = 0.0
 
     @property
     def n_wheels(self) -> int:

@@ -76,6 +76,9 @@ PARAMETERS: list[ParamSpec] = [
        'white acceleration noise of the UKF, and of a one-model Kalman or particle filter '
        '(m/s^2/sqrt(s))'),
     _p('filter', 'turn_accel_sigma', 0.001, 5.0, 'white turn-rate noise (rad/s^2/sqrt(s))'),
+    _p('filter', 'particle_outlier_prob', 0.0, 0.5,
+       'particle filter: chance that a position from fitted ellipses is an outlier (the '
+       "likelihood's floor, at 3 std; ground truth none)"),
     _p('filter', 'particle_turn_accel_sigma', 0.001, 5.0,
        'particle filter white turn-rate noise (rad/s^2/sqrt(s))'),
     _p('filter', 'steady_accel_sigma', 0.01, 10.0,

@@ -10,7 +10,7 @@ Velocities are over ground (ego motion removed), expressed in base_link axes.
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 import math
 import sys
 from typing import Protocol
@@ -47,6 +47,11 @@ class FilterParams:
     # The particle filter's own turn-rate noise: its particles pick up a turn sooner with more
     # (the UKF's CT model, with a Gaussian omega, turns riders beside the car into it instead).
     particle_turn_accel_sigma: float = 0.1   # rad/s^2 / sqrt(s). 0.001-5.
+    # Chance that a position measured from fitted ellipses (FrameInput.support given) is an
+    # outlier, a wrong fit or pairing: the particle filter's position likelihood is a Gaussian
+    # with this floor (at its 3-std density), so no single one collapses the cloud onto it.
+    # Ground truth's exact outlines get none. 0-0.5.
+    particle_outlier_prob: float = 0.05
     # Kalman as an IMM pair, particles as jump-Markov modes: a steady rider's and a
     # manoeuvring rider's white acceleration noise, m/s^2 / sqrt(s) (0.01-10, 0-10);
     # manoeuvre_accel_sigma 0 = one model (accel_sigma).
@@ -89,6 +94,9 @@ class FilterParams:
         if not 0 < self.manoeuvre_switch_prob < 1:
             raise ValueError(f'manoeuvre_switch_prob must be in (0, 1), got '
                              f'{self.manoeuvre_switch_prob}')
+        if not 0.0 <= self.particle_outlier_prob < 1.0:
+            raise ValueError(f'particle_outlier_prob must be in [0, 1), got '
+                             f'{self.particle_outlier_prob}')
         if self.n_particles < 10:
             raise ValueError(f'n_particles must be >= 10, got {self.n_particles}')
 
@@ -714,6 +722,14 @@ class CoordinatedTurnParticle:
         return meas.xy - mean[:2], cov[:2, :2] + meas.cov
 
     def _position_loglik(self, meas: CyclistMeasurement) -> np.ndarray:
+        gaussian = self._gaussian_position_loglik(meas)
+        if meas.outlier_prob <= 0.0:
+            return gaussian
+        # 4.5 = half of 3 std squared: beyond 3 std every particle explains it alike.
+        return np.logaddexp(math.log1p(-meas.outlier_prob) + gaussian,
+                            math.log(meas.outlier_prob) - 4.5)
+
+    def _gaussian_position_loglik(self, meas: CyclistMeasurement) -> np.ndarray:
         if meas.n_wheels != 1 or meas.single_wheel_cov is None:
             d = self.p[:, :2] - meas.xy
             return -0.5 * np.einsum('ni,ij,nj->n', d, np.linalg.inv(meas.cov), d)
@@ -1058,6 +1074,9 @@ class CyclistTracker:
                                   frame.support)
         rejected = [f'ellipse {i}: {r}' for i, r in enumerate(wheels.reason) if r]
         measurements = pair_wheels(wheels, frame.labels, frame.groups, self.params.pairing)
+        if frame.support is not None:  # fitted ellipses, which can be wrong
+            measurements = [replace(m, outlier_prob=self.params.filter.particle_outlier_prob)
+                            for m in measurements]
 
         cost = np.full((len(self.tracks), len(measurements)), np.inf)
         for r, track in enumerate(self.tracks):
