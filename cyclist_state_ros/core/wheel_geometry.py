@@ -52,9 +52,10 @@ class WheelGeometryParams:
     # semi-major (the position's cues) is max(ellipse_noise_px, support_noise_px x (1 -
     # support)), px per unit of missing support; its tilt and axis ratio keep ellipse_noise_px.
     # 0-20; 0: every fit ellipse_noise_px. The shipped detector + fitter on the validation
-    # and test splits (317 and 348 fits), robust std per parameter: the lowest point's / sqrt 2 and the
-    # semi-major's 0.15-0.2 px at support 0.94, 0.3-0.9 at 0.7-0.8, 0.9-1.9 at 0.47, 1.6-2.0 at
-    # 0.40; the tilt (angle x semi-major) 0.1-0.7 px and the semi-minor 0.3-1.0 px at any.
+    # and test splits (317 and 348 fits), robust std per parameter: the lowest point's / sqrt 2
+    # and the semi-major's 0.15-0.2 px at support 0.94, 0.3-0.9 at 0.7-0.8, 0.9-1.9 at 0.47,
+    # 1.6-2.0 at 0.40; the tilt (angle x semi-major) 0.1-0.7 px and the semi-minor 0.3-1.0 px
+    # at any.
     # Those errors say about 3.5 under the 1 px floor; 3.5 cost the sample bag's crossing
     # rider its warning (a new track's heading update went wrong on it), 2 was never worse.
     support_noise_px: float = 2.0
