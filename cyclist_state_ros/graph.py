@@ -40,6 +40,28 @@ def graph_environment(shared_memory: bool = True) -> dict[str, str]:
     return env
 
 
+# Participant IDs for restarted nodes, above the ones Fast DDS hands out to the first comers.
+RESTART_PARTICIPANT_ID_BASE = 100
+
+
+def restart_profile(profile: Path, participant_id: int, out_dir: Path) -> Path | None:
+    """A copy of a Fast DDS profile file that pins the participant ID; its path.
+
+    A participant's shared-memory ports are named after its ID, and a restarted process would
+    get the dead one's ID back (the lowest free). Its peers still hold the dead process's port
+    mapped and keep writing into that stale segment, so the restarted node is matched but never
+    receives (Fast DDS 2.14, eProsima/Fast-DDS#5053, #5469). A new ID means new ports.
+    None for a profile this cannot edit safely (several participants, or an ID already set)."""
+    text = profile.read_text()
+    if '<participantID>' in text or text.count('<rtps>') != 1:
+        return None
+    out_dir.mkdir(parents=True, exist_ok=True)
+    path = out_dir / f'{profile.stem}.participant{participant_id}.xml'
+    path.write_text(text.replace(
+        '<rtps>', f'<rtps>\n      <participantID>{participant_id}</participantID>', 1))
+    return path
+
+
 def wait_for_graph(checks: list[tuple[str, Callable[[], bool]]], graph: 'NodeGraph',
                    timeout_s: float) -> list[str]:
     """Poll (description, is_ready) checks until all pass; returns what is still pending.
@@ -144,6 +166,7 @@ class NodeGraph:
     params_file: Path | None = None
     node_args: dict[str, list[str]] = field(default_factory=dict)
     nodes: dict[str, NodeProcess] = field(default_factory=dict)
+    restarts: int = 0
 
     def start(self, names: tuple[str, ...] = NODE_NAMES) -> None:
         self.log_dir.mkdir(parents=True, exist_ok=True)
@@ -165,12 +188,21 @@ class NodeGraph:
                 raise FileNotFoundError(f'{self.params_file}: parameter file not found')
             cmd += ['--params-file', str(self.params_file)]
         cmd += self.node_args.get(name, [])
+        env = dict(env or graph_environment())
+        profile = env.get('FASTRTPS_DEFAULT_PROFILES_FILE')
+        if name in self.nodes and profile:
+            # A restart: new shared-memory ports, not the dead process's (see restart_profile).
+            pinned = restart_profile(Path(profile), RESTART_PARTICIPANT_ID_BASE + self.restarts,
+                                     self.log_dir)
+            if pinned is not None:
+                env['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(pinned)
+                self.restarts += 1
         log_path = self.log_dir / f'{name}.log'
         log = open(log_path, 'ab')
         # Own session: a terminal's Ctrl-C reaches only the launcher, which stops the nodes in
         # order; and no orphans if the launcher is killed.
         proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT,
-                                env=env or graph_environment(), start_new_session=True,
+                                env=env, start_new_session=True,
                                 preexec_fn=_die_with_parent)
         log.close()
         self.nodes[name] = NodeProcess(name, proc, log_path)

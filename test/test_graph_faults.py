@@ -1,4 +1,5 @@
 """Faults in the running graph: bad images, QoS mismatches, a node killed and restarted."""
+import re
 import sys
 import time
 from pathlib import Path
@@ -90,13 +91,20 @@ def test_best_effort_camera_against_reliable_subscriber_is_reported(tmp_path):
     assert "'/camera/image_raw'" in text and 'RELIABILITY' in text
 
 
+def shared_memory_ports(pid: int) -> set[str]:
+    """The Fast DDS shared-memory ports a process has mapped (its own and its peers')."""
+    maps = Path(f'/proc/{pid}/maps').read_text()
+    return set(re.findall(r'/dev/shm/(fastrtps_port\d+)\n', maps))
+
+
 def test_killed_node_rejoins_and_output_resumes(tmp_path):
     with NodeGraph(tmp_path / 'logs') as graph, RosProbe('restart_probe') as probe:
         graph.start(('wheel_detector', 'ellipse_fitter'))
         pub = probe.node.create_publisher(Image, '/camera/image_raw', RELIABLE)
         ellipses = []
-        probe.node.create_subscription(WheelEllipseArray, '/cyclist/ellipses',
-                                       lambda m: ellipses.append(time.monotonic()), RELIABLE)
+        ellipse_sub = probe.node.create_subscription(
+            WheelEllipseArray, '/cyclist/ellipses', lambda m: ellipses.append(time.monotonic()),
+            RELIABLE)
         assert probe.spin_until(lambda: pub.get_subscription_count() >= 2, 60)
         i = 0
 
@@ -111,15 +119,21 @@ def test_killed_node_rejoins_and_output_resumes(tmp_path):
             return False
 
         assert publish_until(lambda: len(ellipses) >= 3, 60)
+        dead_ports = shared_memory_ports(graph.nodes['ellipse_fitter'].process.pid)
         graph.kill_node('ellipse_fitter')
         assert probe.spin_until(lambda: pub.get_subscription_count() == 1, 30)
         before = len(ellipses)
-        graph.start_node('ellipse_fitter')
+        restarted = graph.start_node('ellipse_fitter')
         # Rejoined: its image and wheel subscriptions are both visible in the graph again.
         assert probe.spin_until(lambda: pub.get_subscription_count() >= 2
                                 and probe.node.count_subscribers('/cyclist/wheels') >= 1, 60)
+        # On ports of its own: its peers still map the dead process's (see restart_profile).
+        assert shared_memory_ports(restarted.process.pid) - dead_ports
         rejoined = time.monotonic()
-        assert publish_until(lambda: len(ellipses) > before, 30)
+        assert publish_until(lambda: len(ellipses) > before, 30), (
+            f'no ellipses from the restarted node; ellipse publishers matched: '
+            f'{ellipse_sub.get_publisher_count()}\nellipse_fitter log:\n{restarted.log_tail()}'
+            f'\nwheel_detector log:\n{graph.nodes["wheel_detector"].log_tail()}')
         resumed_after = ellipses[before] - rejoined
         print(f'ellipse output resumed {resumed_after:.2f} s after the restarted node matched')
         # Prompt, not a timeout of some later retry: typically 0.1-0.2 s, 1.1 s seen on a loaded

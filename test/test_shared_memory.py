@@ -7,7 +7,8 @@ import subprocess
 import sys
 import time
 
-from cyclist_state_ros.graph import SHM_DIR, graph_environment, remove_stale_shared_memory
+from cyclist_state_ros.graph import (SHM_DIR, config_dir, graph_environment,
+                                    remove_stale_shared_memory, restart_profile)
 
 PARTICIPANT = ('import rclpy, time\n'
                'from std_msgs.msg import String\n'
@@ -67,3 +68,19 @@ def test_a_killed_participants_segments_go_a_live_ones_stay():
             proc.wait(timeout=10)
         time.sleep(0.1)
         remove_stale_shared_memory()
+
+
+def test_a_restart_profile_pins_a_new_participant_id_and_nothing_else(tmp_path):
+    shipped = config_dir() / 'fastdds_shm.xml'
+    original = shipped.read_text()
+    pinned = restart_profile(shipped, 104, tmp_path)
+    assert pinned.parent == tmp_path and shipped.read_text() == original
+    text = pinned.read_text()
+    assert text.count('<participantID>104</participantID>') == 1
+    assert text.replace('\n      <participantID>104</participantID>', '') == original
+    # An ID already pinned, or several participants: left to the user's profile.
+    assert restart_profile(pinned, 105, tmp_path) is None
+    two = tmp_path / 'two.xml'
+    two.write_text(original.replace('</profiles>', '<participant profile_name="b"><rtps>'
+                                    '</rtps></participant></profiles>'))
+    assert restart_profile(two, 105, tmp_path) is None
