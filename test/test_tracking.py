@@ -658,3 +658,41 @@ def test_only_positions_from_fitted_ellipses_may_be_outliers():
 
     assert outlier_probs(None) == {0.0}  # ground truth's exact outlines
     assert outlier_probs(1.0) == {FilterParams().particle_outlier_prob} == {0.05}
+
+
+def test_a_new_particle_cloud_spreads_its_velocities_evenly_over_the_velocity_disc():
+    """Without a heading cue every velocity up to max_speed / 2 is as likely as any other:
+    a quarter of the particles within half that speed (the inner disc's share of the area),
+    none favoured by direction."""
+    from cyclist_state_ros.core.tracking import CoordinatedTurnParticle
+    params = FilterParams(filter='particle', n_particles=20000)
+    filt = CoordinatedTurnParticle(_position_measurement((30.0, 2.0), 0.5), params,
+                                   np.random.default_rng(0))
+    speed, heading = filt.p[:, 3], filt.p[:, 2]
+    radius = params.max_speed / 2
+    assert speed.max() <= radius
+    assert np.mean(speed < radius / 2) == pytest.approx(0.25, abs=0.015)
+    assert np.mean(speed < radius * math.sqrt(0.5)) == pytest.approx(0.5, abs=0.015)
+    velocity = speed[:, None] * np.stack([np.cos(heading), np.sin(heading)], axis=1)
+    assert np.all(np.abs(velocity.mean(axis=0)) < 0.1)
+
+
+def test_a_far_oncoming_riders_speed_is_not_dragged_toward_zero():
+    """Canonical multi_100's third rider, 45-55 m ahead and riding toward the car at 4.34 m/s:
+    its range is known to a few metres, its position across the line of sight to centimetres.
+    With uniform speeds the particles that won were the slow ones (1.3 m/s after 12 updates)."""
+    from cyclist_state_ros.data import collision_eval_data as data
+    jobs = data.synthetic_jobs(5, 100, 'canonical', 60, 10.0, 2048, 1024, 1.0, 0.3,
+                               data.noise_rng(100))
+    seq = next(job for job in jobs if job.name == 'multi_100')()
+    tracker = CyclistTracker(TrackerParams(filter=FilterParams(filter='particle')))
+    speeds = []
+    for f in seq.frames:
+        step = tracker.step(f.time, f.frame, seq.camera, f.ego_speed, f.ego_yaw_rate)
+        if 1.95 < f.time < 2.45:
+            states = [tracker.state_of(t) for t in step.tracks]
+            oncoming = [s for s in states if math.cos(s.heading) < -0.95 and s.x > 38.0]
+            assert len(oncoming) == 1
+            speeds.append(oncoming[0].speed)
+    assert len(speeds) == 5
+    assert 2.8 < np.median(speeds) < 4.34 + 0.5

@@ -672,7 +672,12 @@ class CoordinatedTurnParticle:
         spread = rng.random(n) < 0.5
         h = np.where(spread, rng.uniform(-np.pi, np.pi, n), h)
         p[:, 2] = wrap_angle(h)
-        p[:, 3] = rng.uniform(0.0, params.max_speed / 2, n)
+        # Speeds with density proportional to speed: the velocities are then uniform over the
+        # disc of radius max_speed / 2. Uniform speeds put as many particles below 1 m/s as
+        # between 5 and 6; where only the position across the line of sight is sharp (a far
+        # rider) the slow ones, whose position a heading error moves least, won, and a far
+        # oncoming rider's speed came out a third of the truth (canonical multi_100).
+        p[:, 3] = params.max_speed / 2 * np.sqrt(rng.random(n))
         p[:, 4] = rng.normal(0.0, 0.1, n)
         self.p = p
         self.w = np.full(n, 1.0 / n)
