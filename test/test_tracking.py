@@ -696,3 +696,25 @@ def test_a_far_oncoming_riders_speed_is_not_dragged_toward_zero():
             speeds.append(oncoming[0].speed)
     assert len(speeds) == 5
     assert 2.8 < np.median(speeds) < 4.34 + 0.5
+
+
+def test_roughening_moves_a_fast_particle_across_its_path_no_more_than_a_4_m_s_one():
+    """The heading's jitter at resampling is 0.04 rad up to 4 m/s and shrinks above it, so its
+    push across the path (speed x jitter) is capped: where that position is sharp a fast
+    particle is not thinned out for its speed."""
+    from cyclist_state_ros.core.tracking import CoordinatedTurnParticle
+    params = FilterParams(filter='particle', heading_update=False, n_particles=20000)
+    filt = CoordinatedTurnParticle(_position_measurement((20.0, 0.0), 0.1), params,
+                                   np.random.default_rng(1))
+    n = params.n_particles
+    filt.p[:, :2] = (20.0, 0.0)
+    filt.p[:, 2] = 0.0
+    filt.p[:, 3] = np.where(np.arange(n) % 3 == 0, 8.0, np.where(np.arange(n) % 3 == 1, 4.0, 2.0))
+    filt.w = np.where(np.arange(n) % 5 < 2, 1.0, 1e-12)  # effective size 40 %: it resamples
+    filt.w /= filt.w.sum()
+    filt.update(_position_measurement((20.0, 0.0), 10.0))
+    assert np.allclose(filt.w, 1.0 / n)
+    jitter = {s: float(np.std(filt.p[np.abs(filt.p[:, 3] - s) < 0.5, 2])) for s in (2.0, 4.0, 8.0)}
+    assert jitter[2.0] == pytest.approx(0.04, rel=0.1)
+    assert jitter[4.0] == pytest.approx(0.04, rel=0.1)
+    assert jitter[8.0] == pytest.approx(0.02, rel=0.1)

@@ -788,9 +788,13 @@ class CoordinatedTurnParticle:
             self.w = np.full(n, 1.0 / n)
             # Roughening keeps the cloud from collapsing onto a few copies. Half these sizes
             # left the 1 s prediction error 5-10 % higher (random tuning seeds), a cloud-scaled
-            # kernel (regularised PF) did no better.
+            # kernel (regularised PF) did no better. The heading's jitter moves a particle
+            # across its path in proportion to its speed: capped at a 4 m/s particle's, so
+            # that where that position is sharp (a far rider) fast particles are not the ones
+            # it thins out.
             self.p[:, :2] += self.rng.normal(0.0, 0.04, (n, 2))
-            self.p[:, 2] = wrap_angle(self.p[:, 2] + self.rng.normal(0.0, 0.04, n))
+            cap = np.minimum(1.0, 4.0 / np.maximum(self.p[:, 3], 1e-6))
+            self.p[:, 2] = wrap_angle(self.p[:, 2] + self.rng.normal(0.0, 1.0, n) * 0.04 * cap)
             self.p[:, 3] = np.maximum(self.p[:, 3] + self.rng.normal(0.0, 0.1, n), 0.0)
             self.p[:, 4] += self.rng.normal(0.0, 0.02, n)
         self._cache = None
