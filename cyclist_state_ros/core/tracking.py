@@ -64,7 +64,9 @@ class FilterParams:
     init_across_speed_sigma: float = 0.3
     # A heading noisier than this (rad) does not shape the velocity prior. 0-3.2.
     max_heading_sigma_for_prior: float = 0.5
-    max_speed: float = 12.0           # particle prior on speed is U(0, max_speed / 2), m/s. 1-40.
+    # Particles' largest speed; a new cloud's velocities are uniform over the disc of radius
+    # max_speed / 2, m/s. 1-40.
+    max_speed: float = 12.0
     n_particles: int = 2000           # particle filter size. 50-20000.
     ct_switch_updates: int = 4        # CT starts after this many CV updates (heading known). 2-50.
     heading_update: bool = True       # geometric heading (resolved by motion) as a measurement
