@@ -295,7 +295,7 @@ def wheels_on_ground(ellipses: list[Ellipse], camera: CameraModel,
     # centre and semi-major, which a fit backed by less of its outline gets less right.
     sigma_px = np.where(boxed, np.maximum(params.box_ellipse_noise_frac * safe[:, 2],
                                           params.ellipse_noise_px), params.ellipse_noise_px)
-    missing = np.clip(1.0 - np.nan_to_num(backed, nan=0.0), 0.0, 1.0)
+    missing = np.clip(1.0 - np.where(np.isnan(backed), 0.0, backed), 0.0, 1.0)  # NaN: none
     place_px = np.where(boxed, sigma_px, np.maximum(sigma_px, params.support_noise_px * missing))
     # (a) ground contact of the lowest image point, Jacobian by finite differences (one call).
     lowest = _lowest_points(safe)
