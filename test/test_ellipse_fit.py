@@ -430,6 +430,45 @@ def test_broken_faint_tyre_without_usable_arcs_is_found_from_the_box(monkeypatch
     assert fit_wheel_ellipse(image, box) is None
 
 
+def test_thin_box_family_holds_tilted_members_with_the_box_as_bounds():
+    # Inscribed ellipses of a thin box lie within a few degrees of its long axis, between the
+    # angle grid's points: the family holds tilted ones to either side.
+    from cyclist_state_ros.core import ellipse_fit
+    box = np.array([10.0, 20.0, 26.0, 120.0])                          # w / h 0.16
+    family = ellipse_fit._box_family(box, min_minor=1.0, min_axis_ratio=0.02)
+    hw, hh = ellipse_fit._half_extents(family)
+    assert np.all(np.isclose(hw / 8.0, hh / 50.0))                     # the box's bounds
+    tilt = (family[:, 4] - math.pi / 2 + math.pi / 2) % math.pi - math.pi / 2
+    largest = 0.5 * math.acos((50.0 ** 2 - 8.0 ** 2) / (50.0 ** 2 + 8.0 ** 2))
+    assert (tilt > 0.5 * largest).sum() >= 2 and (tilt < -0.5 * largest).sum() >= 2
+    assert np.all(np.abs(tilt) < largest)
+    assert len(np.unique(np.round(family, 6), axis=0)) == len(family)
+
+
+@pytest.mark.parametrize('tilt_deg, a, b', [(6, 60, 7), (8, 45, 5)])
+def test_broken_leaning_edge_on_tyre_is_found_from_a_tilted_box_family_member(
+        tilt_deg, a, b, monkeypatch):
+    # A leaning rider's edge-on tyre drawn as 6-degree dashes every 30: no arc-based candidate,
+    # and the box family's upright member is too far from it to be refined onto it.
+    from cyclist_state_ros.core import ellipse_fit
+    from cyclist_state_ros.core.ellipse import ellipse_bounding_box
+    angle = math.radians(90 + tilt_deg)
+    image = np.full((200, 100), 128, np.uint8)
+    for start in range(0, 360, 30):
+        cv2.ellipse(image, (50 * 16, 100 * 16), (a * 16, b * 16), math.degrees(angle), start,
+                    start + 6, 60, 2, cv2.LINE_AA, 4)
+    image = cv2.GaussianBlur(image, (0, 0), 1.0)
+    image = np.clip(image + np.random.default_rng(0).normal(0, 2, image.shape), 0,
+                    255).astype(np.uint8)
+    truth = Ellipse(50, 100, a + 1, b + 1, angle)
+    x0, y0, x1, y1 = ellipse_bounding_box(truth)
+    box = (x0 - 1, y0 - 2, x1 + 1, y1 + 2)
+    fitted = fit_wheel_ellipse(image, box)
+    assert fitted is not None and ellipse_overlap(fitted.ellipse, truth) > 0.8
+    monkeypatch.setattr(ellipse_fit, 'BOX_FAMILY_TILTS', ())           # the angle grid only
+    assert fit_wheel_ellipse(image, box) is None
+
+
 def test_normal_coverage_tells_an_ellipse_from_straight_poles():
     from cyclist_state_ros.core import ellipse_fit
     params = EllipseFitParams()

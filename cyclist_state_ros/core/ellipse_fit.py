@@ -149,6 +149,14 @@ BOX_FAMILY_ANGLES = 6
 BOX_FAMILY_KEEP = 2
 BOX_FAMILY_TOLS = (4.0, 2.5)
 BOX_FAMILY_MIN_COVERAGE = 0.5625
+# A thin box (short side <= BOX_FAMILY_TILT_MAX_RATIO of the long one) has inscribed ellipses
+# only within a few degrees of its long axis, between the angle grid's points: there the family
+# also holds the ones tilted from that axis by each fraction in BOX_FAMILY_TILTS of the largest
+# tilt possible (a leaning rider's edge-on tyre; the grid gave only the upright one). Renderer
+# crops, the three tuning sets (686): edge-on fits right 111 -> 120 of 222, side views 441 both;
+# 600 random boxes on the 16 real road images, half of them thin: 38 -> 39 false fits.
+BOX_FAMILY_TILT_MAX_RATIO = 0.35
+BOX_FAMILY_TILTS = (0.4, 0.6, 0.75, 0.85, 0.92)
 SECTOR_MIN_BACKED = 0.25
 RIM_TO_TYRE_SCALES = (1.06, 1.45)
 RIM_TO_TYRE_RATIO = 0.87
@@ -1075,19 +1083,26 @@ def _box_family(box: np.ndarray, min_minor: float, min_axis_ratio: float) -> np.
     """Ellipses whose bounds are the box (or the box shrunk about its centre by the factors in
     BOX_FAMILY_SCALES, for loose boxes): for bounds half-width W and half-height H, an ellipse
     at angle th has a^2 + b^2 = W^2 + H^2 and a^2 - b^2 = (W^2 - H^2) / cos 2 th; one per angle
-    of BOX_FAMILY_ANGLES over [0, pi / 2) (th + pi / 2 gives the same ellipse again). Candidates
-    only: each is scored and refined on the edges like the arc-based ones."""
+    of BOX_FAMILY_ANGLES over [0, pi / 2) (th + pi / 2 gives the same ellipse again), and in a
+    thin box also at BOX_FAMILY_TILTS of the largest tilt from its long axis (|cos 2 th| = |W^2
+    - H^2| / (W^2 + H^2), where b reaches 0), to either side. Candidates only: each is scored
+    and refined on the edges like the arc-based ones."""
     cx, cy = 0.5 * (box[0] + box[2]), 0.5 * (box[1] + box[3])
-    th = np.linspace(0.0, np.pi / 2, BOX_FAMILY_ANGLES, endpoint=False)
-    c2 = np.cos(2 * th)
+    grid = np.linspace(0.0, np.pi / 2, BOX_FAMILY_ANGLES, endpoint=False)
     rows = []
     for s in BOX_FAMILY_SCALES:
         w, h = 0.5 * s * (box[2] - box[0]), 0.5 * s * (box[3] - box[1])
+        total = w * w + h * h
+        th = grid
+        if min(w, h) <= BOX_FAMILY_TILT_MAX_RATIO * max(w, h) and total > 0:
+            largest_tilt = 0.5 * math.acos(abs(h * h - w * w) / total)
+            tilts = largest_tilt * np.asarray(BOX_FAMILY_TILTS)
+            th = np.r_[grid, (np.pi / 2 if h > w else 0.0) + np.r_[tilts, -tilts]] % (np.pi / 2)
+        c2 = np.cos(2 * th)
         # At 45 degrees (c2 = 0) only a square box has such ellipses (circles, which th = 0
         # gives already): skipped.
         with np.errstate(divide='ignore', invalid='ignore'):
             diff = (w * w - h * h) / c2
-        total = w * w + h * h
         ok = np.isfinite(diff) & (np.abs(diff) < total) & (np.abs(c2) > 1e-3)
         a2, b2 = 0.5 * (total + diff[ok]), 0.5 * (total - diff[ok])
         # a2 < b2 means the axis at th is the minor one: the major axis is turned by pi/2.
