@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 import fcntl
 import os
 from pathlib import Path
+import re
 import signal
 import subprocess
 import sys
@@ -39,6 +40,11 @@ def graph_environment(shared_memory: bool = True) -> dict[str, str]:
     env['PYTHONUNBUFFERED'] = '1'
     return env
 
+
+# What NodeGraph.stop sends a node still up after its timeout before it kills it: the node
+# writes every thread's stack to its log (nodes/common.py run_node), so a hang says where.
+STACK_DUMP_SIGNAL = signal.SIGUSR1
+STACK_DUMP_WAIT_S = 1.0
 
 # Participant IDs for restarted nodes, above the ones Fast DDS hands out to the first comers.
 RESTART_PARTICIPANT_ID_BASE = 100
@@ -146,10 +152,25 @@ class NodeProcess:
     process: subprocess.Popen
     log_path: Path
     reported_dead: bool = False
+    log_start: int = 0  # where this process's part of the log begins (logs are appended to)
 
     @property
     def alive(self) -> bool:
         return self.process.poll() is None
+
+    def ended_by_its_shutdown_guard(self) -> bool:
+        """Whether the node exited 1 because its teardown hung (nodes/common.py
+        _exit_if_shutdown_hangs: faulthandler's 'Timeout (H:MM:SS)!' and the stacks in its log):
+        its work was done, DDS did not let it go."""
+        if self.process.returncode != 1:
+            return False
+        try:
+            with open(self.log_path, 'rb') as f:
+                f.seek(self.log_start)
+                log = f.read().decode(errors='replace')
+        except OSError:
+            return False
+        return re.search(r'^Timeout \(\d+:\d\d:\d\d(\.\d+)?\)!$', log, re.MULTILINE) is not None
 
     def log_tail(self, lines: int = 15) -> str:
         try:
@@ -199,13 +220,14 @@ class NodeGraph:
                 self.restarts += 1
         log_path = self.log_dir / f'{name}.log'
         log = open(log_path, 'ab')
+        log_start = log.tell()
         # Own session: a terminal's Ctrl-C reaches only the launcher, which stops the nodes in
         # order; and no orphans if the launcher is killed.
         proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT,
                                 env=env, start_new_session=True,
                                 preexec_fn=_die_with_parent)
         log.close()
-        self.nodes[name] = NodeProcess(name, proc, log_path)
+        self.nodes[name] = NodeProcess(name, proc, log_path, log_start=log_start)
         return self.nodes[name]
 
     def dead_nodes(self) -> list[NodeProcess]:
@@ -225,7 +247,12 @@ class NodeGraph:
         node.reported_dead = True
 
     def stop(self, timeout: float = 10.0) -> dict[str, int]:
-        """SIGINT every node, then SIGKILL what is still up after timeout; exit codes by name."""
+        """SIGINT every node, then SIGKILL (after asking for its stacks) what is still up after
+        timeout; exit codes by name.
+
+        Together, not one at a time: a node stopped while its peers' goodbyes are still being
+        handled hung in Fast DDS far more often (README, Nodes).
+        """
         for node in self.nodes.values():
             if node.alive:
                 node.process.send_signal(signal.SIGINT)
@@ -235,11 +262,24 @@ class NodeGraph:
             try:
                 codes[name] = node.process.wait(timeout=max(0.1, deadline - time.monotonic()))
             except subprocess.TimeoutExpired:
-                node.process.kill()
-                codes[name] = node.process.wait()
+                codes[name] = self._kill_with_stacks(node)
         if any(code != 0 for code in codes.values()):
             remove_stale_shared_memory()  # a node that was killed left its segments behind
         return codes
+
+    def _kill_with_stacks(self, node: NodeProcess) -> int:
+        """SIGKILL a node that ignored SIGINT, after asking it for every thread's stack.
+
+        The node's C-level handler (nodes/common.py run_node) writes them to its log however its
+        main thread is stuck. A node that no longer has that handler (past interpreter shutdown)
+        dies of the signal itself: exit code -SIGUSR1 says so.
+        """
+        node.process.send_signal(STACK_DUMP_SIGNAL)
+        try:
+            return node.process.wait(timeout=STACK_DUMP_WAIT_S)
+        except subprocess.TimeoutExpired:
+            node.process.kill()
+            return node.process.wait()
 
     def __enter__(self) -> 'NodeGraph':
         return self

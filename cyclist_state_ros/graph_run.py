@@ -205,9 +205,18 @@ class GraphRun:
         finally:
             stop.set()
             codes = graph.stop()
-            failed = {n: c for n, c in codes.items() if c not in (0, -2, 130)}
+            # A Fast DDS 2.14 teardown deadlock after the node's work (README, Nodes).
+            guard_ended = [n for n in codes if graph.nodes[n].ended_by_its_shutdown_guard()]
+            for name in guard_ended:
+                print(f'warning: {name} did its work but hung in its DDS teardown and ended '
+                      f'itself; its stacks are in {graph.nodes[name].log_path}', file=sys.stderr)
+            failed = {n: c for n, c in codes.items()
+                      if c not in (0, -2, 130) and n not in guard_ended}
             if failed and status == 0:
                 print(f'error: nodes exited uncleanly: {failed}', file=sys.stderr)
+                for name in failed:  # a node killed at stop wrote its stacks there first
+                    print(f'{name} log ({graph.nodes[name].log_path}), last lines:\n'
+                          f'{graph.nodes[name].log_tail(40)}', file=sys.stderr)
                 status = 1
             executor.shutdown()
             for n in nodes:

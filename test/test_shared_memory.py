@@ -39,27 +39,36 @@ def test_only_segments_nobody_holds_are_removed(tmp_path):
     assert not dead.exists() and not dead_lock.exists()
 
 
+def _held_segments(pid: int) -> set[str]:
+    """The segments whose `_el` lock file process pid holds a flock on (/proc/locks): its own,
+    whatever else on the machine makes segments meanwhile."""
+    held = set()
+    for line in Path('/proc/locks').read_text().splitlines():
+        fields = line.split()
+        if 'FLOCK' in fields and str(pid) in fields:
+            held.add(int(fields[fields.index(str(pid)) + 1].rsplit(':', 1)[1]))
+    return {p.name[:-len('_el')] for p in SHM_DIR.glob('fastrtps_*_el')
+            if p.stat().st_ino in held}
+
+
 def _start_participant() -> tuple[subprocess.Popen, set[str]]:
-    before = set(p.name for p in SHM_DIR.glob('fastrtps_*'))
     proc = subprocess.Popen([sys.executable, '-c', PARTICIPANT], env=graph_environment(),
                             stdout=subprocess.PIPE, text=True)
     assert proc.stdout.readline().strip() == 'up'
-    return proc, set(p.name for p in SHM_DIR.glob('fastrtps_*')) - before
+    return proc, {n for n in _held_segments(proc.pid) if not n.startswith('fastrtps_port')}
 
 
 def test_a_killed_participants_segments_go_a_live_ones_stay():
-    killed, killed_files = _start_participant()
-    alive, alive_files = _start_participant()
+    killed, own = _start_participant()
+    alive, mine = _start_participant()
     try:
-        own = {n for n in killed_files if not n.startswith('fastrtps_port')}
         assert own, 'the shared-memory profile gives each participant its own segment'
         killed.send_signal(signal.SIGKILL)
         killed.wait(timeout=10)
         assert all((SHM_DIR / n).exists() for n in own)  # Fast DDS leaves them behind
         removed = set(remove_stale_shared_memory())
-        assert {n for n in own if not n.endswith('_el')} <= removed
-        assert not any((SHM_DIR / n).exists() for n in own)
-        mine = {n for n in alive_files if not n.startswith('fastrtps_port')}
+        assert own <= removed
+        assert not any((SHM_DIR / f).exists() for n in own for f in (n, f'{n}_el'))
         assert mine and all((SHM_DIR / n).exists() for n in mine)
     finally:
         for proc in (killed, alive):

@@ -6,7 +6,7 @@ from __future__ import annotations
 from collections import Counter, deque
 from contextlib import contextmanager
 import faulthandler
-import os
+import signal
 import sys
 import threading
 import time
@@ -25,6 +25,7 @@ from sensor_msgs.msg import Image
 from std_msgs.msg import Header
 
 from cyclist_state_ros.core.camera import tdcb_default_camera
+from cyclist_state_ros.graph import STACK_DUMP_SIGNAL
 
 IMAGE_ENCODINGS = {'bgr8': 3, 'rgb8': 3, 'mono8': 1}
 
@@ -256,44 +257,71 @@ SHUTDOWN_GRACE_S = 5.0
 
 
 @contextmanager
-def node_session(make_node: Callable[[], Node], args: list[str] | None = None) -> Iterator[Node]:
-    """rclpy.init, one node, and a clean shutdown however the block ends (Ctrl-C included)."""
+def node_session(make_node: Callable[[], Node], args: list[str] | None = None,
+                 shutdown_grace_s: float | None = None) -> Iterator[Node]:
+    """rclpy.init, one node, and a clean shutdown however the block ends (Ctrl-C included).
+
+    Ctrl-C or a shutdown while the node is still being made (so before the block) is raised on
+    to the caller after the same clean-up, as KeyboardInterrupt or ExternalShutdownException.
+    shutdown_grace_s: the process ends that long after the block if the clean-up hangs
+    (_exit_if_shutdown_hangs); None: no limit.
+    """
+    interrupted = False
+
+    def note_interrupt(signum, frame):
+        nonlocal interrupted
+        interrupted = True
+        raise KeyboardInterrupt
+
+    # rclpy's own handler (installed by rclpy.init) chains to this one.
+    main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGINT, note_interrupt) if main_thread else None
     rclpy.init(args=args)
     node = None
     try:
-        node = make_node()
-        yield node
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except _rclpy.RCLError:
-        # A callback running when SIGTERM or Ctrl-C shut the context down cannot publish on it
-        # any more: that is the shutdown, not a failure of the node.
-        if rclpy.ok():
-            raise
+        try:
+            node = make_node()
+        except _rclpy.RCLError:
+            if rclpy.ok():
+                raise
+            raise ExternalShutdownException() from None  # SIGTERM shut the context meanwhile
+        try:
+            yield node
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+        except RuntimeError:  # _rclpy.RCLError among them
+            # Both are the shutdown, not a failure of the node: a callback running when SIGTERM
+            # or Ctrl-C shut the context down cannot publish on it any more, and Ctrl-C landing
+            # while rclpy turns a message into Python comes out of spin as "Unable to convert
+            # call argument" (pybind11 swallows the KeyboardInterrupt).
+            if rclpy.ok() and not interrupted:
+                raise
     finally:
+        if shutdown_grace_s is not None:
+            _exit_if_shutdown_hangs(shutdown_grace_s)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
 
 
 def _exit_if_shutdown_hangs(grace_s: float) -> None:
-    """Arm a daemon timer that ends the process after grace_s (it dies with a prompt exit)."""
-    def force_exit() -> None:
-        sys.stderr.write(f'shutdown did not finish within {grace_s:.0f} s; exiting; where each '
-                         'thread was:\n')
-        faulthandler.dump_traceback(file=sys.stderr, all_threads=True)
-        sys.stderr.flush()
-        os._exit(1)
-    timer = threading.Timer(grace_s, force_exit)
-    timer.daemon = True
-    timer.start()
+    """End the process after grace_s, writing every thread's stack to stderr first.
+
+    faulthandler's watchdog is a C thread: it fires even when the hung call holds the GIL, as a
+    blocked call into rclpy's C extension may, where a Python timer thread would wait forever.
+    """
+    faulthandler.dump_traceback_later(grace_s, exit=True, file=sys.stderr)
 
 
 def run_node(node_cls: Type[Node], args: list[str] | None = None) -> int:
     """main() of every node (its own process): spin until Ctrl-C or external shutdown."""
-    with node_session(node_cls, args) as node:
-        try:
+    # A C-level handler as well: it writes the stacks however the main thread is stuck.
+    faulthandler.register(STACK_DUMP_SIGNAL, file=sys.stderr, all_threads=True)
+    try:
+        with node_session(node_cls, args, shutdown_grace_s=SHUTDOWN_GRACE_S) as node:
             rclpy.spin(node)
-        finally:
-            _exit_if_shutdown_hangs(SHUTDOWN_GRACE_S)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass  # stopped while the node was being made: as clean as a stopped spin
     return 0
