@@ -105,7 +105,7 @@
       lean_weave_frames: 5           # of those, at least this many before a lean turn is called (<= lean_weave_window) [3, 30]
       lean_weave_gate: 2.0           # an observed turn rate must exceed this many times the weave [0, 10]
       lean_swing_gate: 1.0           # a lean turn's heading change must exceed this many times the weave's largest swing [0, 10]
-      lean_young_min_rate: 0.4       # a track that has seen fewer weave frames calls a lean turn at this clear yaw rate (rad/s; 0: never) [0, 2]
+      lean_young_min_rate: 0.4       # a track that has seen fewer weave frames calls a lean turn at this clear yaw rate, and (kalman) carries its heading slope only at this rate (rad/s; 0: never) [0, 2]
       lean_turn_checks_unbraked: true  # while the lean shows a turn, the paths are also predicted without an observed deceleration and the more alarming prediction kept
       lean_max_age_s: 0.25           # the last lean still counts this long after an update that showed none (a box's inscribed ellipse has no tilt) (s) [0, 1]
       seed: 0                        # random seed of the motion hypotheses [0, 2.14748e+09]

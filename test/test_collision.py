@@ -584,6 +584,36 @@ def test_a_heading_change_the_lean_does_not_show_is_not_carried():
     assert observed_turn_rate(track, params)[0] == pytest.approx(0.5)
 
 
+def test_a_young_tracks_heading_swing_is_carried_only_at_the_young_lean_rate():
+    """A Kalman track whose lean is seen but has measured no weave yet cannot tell a swing of
+    its heading from a turn any better than its lean: its heading slope is carried only at
+    lean_young_min_rate, as a young lean turn is called (fresh multi_534's clear rider, weaving
+    18 m ahead, was shown at WARNING for a 0.30 rad/s swing). Older tracks, tracks whose lean
+    is not seen (side views) and lean_young_min_rate 0 keep the slope's own rules."""
+    from types import SimpleNamespace
+    from cyclist_state_ros.core.collision import ObservedTurn, observed_turn_rate
+    from cyclist_state_ros.core.tracking import ConstantVelocityKalman, LeanTurn
+
+    def track(slope: float, lean: LeanTurn):
+        return SimpleNamespace(filter=ConstantVelocityKalman.__new__(ConstantVelocityKalman),
+                               lean_turn_rate=lambda *_: lean,
+                               turn_rate=lambda *_: (slope, 0.04))
+    params = CollisionParams()
+    assert params.lean_young_min_rate == pytest.approx(0.4)
+    young = LeanTurn(omega=0.25, sigma=0.04)  # seen, no weave frames yet
+    assert observed_turn_rate(track(0.3, young), params) == ObservedTurn()
+    fast = LeanTurn(omega=0.35, sigma=0.04)  # under 0.4 itself: no young lean turn
+    assert observed_turn_rate(track(0.45, fast), params) == ObservedTurn(pytest.approx(0.45),
+                                                                         0.04)
+    older = LeanTurn(omega=0.25, sigma=0.04, weave=0.05, weave_frames=8)
+    assert observed_turn_rate(track(0.3, older), params) == ObservedTurn(pytest.approx(0.3), 0.04)
+    unseen = LeanTurn()
+    assert observed_turn_rate(track(0.3, unseen), params) == ObservedTurn(pytest.approx(0.3),
+                                                                          0.04)
+    never = CollisionParams(lean_young_min_rate=0.0)
+    assert observed_turn_rate(track(0.3, young), never) == ObservedTurn(pytest.approx(0.3), 0.04)
+
+
 def test_a_turning_filters_own_turn_within_the_weave_is_dropped():
     """The particle filter's turn state follows a weaving rider's swings: a turn rate inside the
     weave, or beyond what the lean shows, is replaced by none; a turn the lean shows is kept."""

@@ -77,7 +77,8 @@ class CollisionParams:
     # A track that has seen fewer than lean_weave_frames of the rider's weave (born just before
     # a turn: far riders are found late) calls a lean turn when the lean's yaw rate is clear
     # and at least lean_young_min_rate (rad/s, 0-2; 0: never): the weave's frames never come
-    # while the turn's run of leans to one side goes on.
+    # while the turn's run of leans to one side goes on. A constant-velocity track whose lean is
+    # seen but has that few weave frames carries its heading's slope only at this rate too.
     lean_young_min_rate: float = 0.4
     # While the lean shows a turn, the paths are also predicted without an observed deceleration
     # and the more alarming prediction kept: the filtered speed's noise reads as braking now
@@ -203,7 +204,8 @@ def observed_turn_rate(track: Track, params: CollisionParams) -> ObservedTurn:
     The lean's yaw rate (use_lean_turn_rate), where it stands out from the rider's weave (seen
     over at least lean_weave_frames) and its noise, for any filter; a constant-velocity filter
     (no turn state) otherwise gets the recent heading change (use_observed_turn_rate) when it is
-    as clear and the lean, where seen, shows it too. Either fades with turn_decay_s. A turning
+    as clear and the lean, where seen, shows it too (and, on a track whose lean has not yet
+    measured the weave, at lean_young_min_rate at least). Either fades with turn_decay_s. A turning
     filter's own turn rate is dropped (0, replacing it) by the same rules: when it is within the
     rider's weave or the lean shows less turn.
     """
@@ -241,7 +243,12 @@ def observed_turn_rate(track: Track, params: CollisionParams) -> ObservedTurn:
         return ObservedTurn(clipped(lean.omega), lean.sigma, replaces=not cv, from_lean=True)
     if cv and params.use_observed_turn_rate:
         w_mean, w_sigma = track.turn_rate(params.turn_window)
-        if clear(w_mean, w_sigma) and not lean_shows_less(w_mean, w_sigma):
+        # A track whose lean is seen but has not yet measured the weave cannot tell a swing of
+        # the heading from a turn any better than its lean: the young lean turn's clear rate.
+        young = (math.isfinite(lean.sigma) and lean.weave_frames < params.lean_weave_frames
+                 and params.lean_young_min_rate > 0.0)
+        if (clear(w_mean, w_sigma) and not lean_shows_less(w_mean, w_sigma)
+                and not (young and abs(w_mean) < params.lean_young_min_rate)):
             return ObservedTurn(clipped(w_mean), w_sigma)
     if not cv and lean.weave_frames >= params.lean_weave_frames:
         # A turning filter's own turn rate follows a weave's swings: within the weave, or more

@@ -164,8 +164,8 @@ PARAMETERS: list[ParamSpec] = [
     _p('collision', 'lean_swing_gate', 0.0, 10.0,
        "a lean turn's heading change must exceed this many times the weave's largest swing"),
     _p('collision', 'lean_young_min_rate', 0.0, 2.0,
-       'a track that has seen fewer weave frames calls a lean turn at this clear yaw rate '
-       '(rad/s; 0: never)'),
+       'a track that has seen fewer weave frames calls a lean turn at this clear yaw rate, and '
+       '(kalman) carries its heading slope only at this rate (rad/s; 0: never)'),
     _p('collision', 'lean_turn_checks_unbraked', None, None,
        'while the lean shows a turn, the paths are also predicted without an observed '
        'deceleration and the more alarming prediction kept'),
