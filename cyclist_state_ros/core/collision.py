@@ -245,8 +245,7 @@ def observed_turn_rate(track: Track, params: CollisionParams) -> ObservedTurn:
         w_mean, w_sigma = track.turn_rate(params.turn_window)
         # A track whose lean is seen but has not yet measured the weave cannot tell a swing of
         # the heading from a turn any better than its lean: the young lean turn's clear rate.
-        young = (math.isfinite(lean.sigma) and lean.weave_frames < params.lean_weave_frames
-                 and params.lean_young_min_rate > 0.0)
+        young = math.isfinite(lean.sigma) and lean.weave_frames < params.lean_weave_frames
         if (clear(w_mean, w_sigma) and not lean_shows_less(w_mean, w_sigma)
                 and not (young and abs(w_mean) < params.lean_young_min_rate)):
             return ObservedTurn(clipped(w_mean), w_sigma)

@@ -25,7 +25,8 @@ import time
 
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
-from cyclist_state_ros.graph import graph_environment, remove_stale_shared_memory  # noqa: E402
+from cyclist_state_ros.graph import (  # noqa: E402
+    NodeProcess, graph_environment, remove_stale_shared_memory)
 
 NODE = '''
 import sys
@@ -85,8 +86,9 @@ run_node({'camera': Camera, 'sink': Sink}.get(role, Stage))
 
 
 def run_iteration(roles: list[str], n_subscribers: int, together: bool, env: dict[str, str],
-                  log_dir: Path) -> dict[str, tuple[object, str]]:
-    """Start, run, stop; (exit code, log) of each process that did not exit 0."""
+                  log_dir: Path) -> dict[str, tuple[object, bool, str]]:
+    """Start, run, stop; (exit code, whether its shutdown guard ended it, log) of each process
+    that did not exit 0."""
     procs = {}
     for role in roles:
         with open(log_dir / f'{role}.log', 'wb') as log:
@@ -109,7 +111,9 @@ def run_iteration(roles: list[str], n_subscribers: int, together: bool, env: dic
             procs[role].wait()
             code = 'killed at 20 s'
         if code != 0:
-            failed[role] = (code, (log_dir / f'{role}.log').read_text(errors='replace'))
+            node = NodeProcess(role, procs[role], log_dir / f'{role}.log')
+            failed[role] = (code, node.ended_by_its_shutdown_guard(),
+                            node.log_path.read_text(errors='replace'))
     remove_stale_shared_memory()
     return failed
 
@@ -131,8 +135,7 @@ def main() -> int:
                 together = it % 2 == 0
                 failed = run_iteration(roles, args.subscribers, together, env, Path(tmp))
                 unclean[together] += bool(failed)
-                for role, (code, log) in failed.items():
-                    hung = 'Timeout (' in log
+                for role, (code, hung, log) in failed.items():
                     print(f'{it:4d} {"together" if together else "one at a time"}: {role} exit '
                           f'{code}{" (teardown hung)" if hung else ""}; log tail:\n'
                           + '\n'.join(log.splitlines()[-12:]), flush=True)
