@@ -73,12 +73,11 @@ def test_the_tread_is_taken_out_of_an_edge_on_wheels_axis_ratio(x, y, heading):
 
 
 def test_tread_prior_spread_widens_the_axis_ratio_std():
-    q, sigma = np.array([0.1, 0.5]), np.array([0.01, 0.01])
-    _, tight = mid_plane_axis_ratio(q, sigma, EXACT)
-    _, loose = mid_plane_axis_ratio(q, sigma, replace(EXACT, tyre_width_sigma=0.015))
-    assert np.all(loose > tight)
-    rho, same = mid_plane_axis_ratio(q, sigma, replace(EXACT, tyre_width=0.0))
-    assert np.array_equal(rho, q) and np.array_equal(same, sigma)
+    for q in (0.1, 0.5):
+        _, tight = mid_plane_axis_ratio(q, 0.01, EXACT)
+        _, loose = mid_plane_axis_ratio(q, 0.01, replace(EXACT, tyre_width_sigma=0.015))
+        assert loose > tight
+        assert mid_plane_axis_ratio(q, 0.01, replace(EXACT, tyre_width=0.0)) == (q, 0.01)
 
 
 def test_covariance_is_honest_under_pixel_noise():

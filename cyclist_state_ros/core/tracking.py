@@ -266,23 +266,42 @@ def velocity_prior(meas: CyclistMeasurement, params: FilterParams) -> np.ndarray
 def _white_acceleration_q(dt: float, accel_sigma: float) -> np.ndarray:
     """Discrete white-noise acceleration over (x, y, vx, vy): [[dt^3/3, dt^2/2], [dt^2/2, dt]] q
     per axis."""
-    qb = accel_sigma ** 2 * np.array([[dt ** 3 / 3, dt ** 2 / 2], [dt ** 2 / 2, dt]])
+    q = accel_sigma ** 2
     qm = np.zeros((4, 4))
-    qm[np.ix_([0, 2], [0, 2])] = qb
-    qm[np.ix_([1, 3], [1, 3])] = qb
+    qm[0, 0] = qm[1, 1] = q * dt ** 3 / 3
+    qm[0, 2] = qm[2, 0] = qm[1, 3] = qm[3, 1] = q * dt ** 2 / 2
+    qm[2, 2] = qm[3, 3] = q * dt
     return qm
 
 
 def innovation_likelihood(kf: KalmanFilter) -> float:
     """kf.likelihood (the density of its last innovation) without scipy's per-call argument
-    checks, which took a fifth of an IMM update."""
-    y, s = np.atleast_1d(kf.y), np.atleast_2d(kf.S)
-    sign, logdet = np.linalg.slogdet(s)
-    if sign <= 0:
+    checks, which took a fifth of an IMM update; the 1- and 2-dimensional innovations (the
+    heading's and the position's) in closed form."""
+    y, s = np.atleast_1d(kf.y).tolist(), np.atleast_2d(kf.S).tolist()
+    if len(y) == 1:
+        det = s[0][0]
+        d2 = y[0] * y[0] / det if det > 0 else 0.0
+    elif len(y) == 2:
+        (a, b), (c, d) = s
+        det = a * d - b * c
+        d2 = (d * y[0] * y[0] - (b + c) * y[0] * y[1] + a * y[1] * y[1]) / det if det > 0 else 0.0
+    else:
+        return kf.likelihood
+    if not det > 0:
         return kf.likelihood  # singular: filterpy's pseudo-inverse
-    lh = math.exp(-0.5 * (float(y @ np.linalg.solve(s, y)) + logdet
-                          + len(y) * math.log(2.0 * math.pi)))
+    lh = math.exp(-0.5 * (d2 + math.log(det) + len(y) * math.log(2.0 * math.pi)))
     return lh if lh > 0.0 else sys.float_info.min
+
+
+def _mixture(weights: np.ndarray, means: list[np.ndarray], covs: list[np.ndarray]
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and covariance of a Gaussian mixture: sum w_k x_k, sum w_k (P_k + d_k d_k^T)."""
+    xs = np.array(means)
+    x = weights @ xs
+    d = xs - x
+    spread = (d.T * weights) @ d
+    return x, (weights @ np.array(covs).reshape(len(covs), -1)).reshape(spread.shape) + spread
 
 
 class ConstantVelocityKalman:
@@ -323,10 +342,8 @@ class ConstantVelocityKalman:
         if len(self.models) == 1:
             self.x, self.P = self.models[0].x.copy(), self.models[0].P.copy()
             return
-        xs = np.array([kf.x for kf in self.models])
-        self.x = self.mu @ xs
-        d = xs - self.x
-        self.P = sum(m * (kf.P + np.outer(di, di)) for m, kf, di in zip(self.mu, self.models, d))
+        self.x, self.P = _mixture(self.mu, [kf.x for kf in self.models],
+                                  [kf.P for kf in self.models])
 
     def predict(self, dt: float) -> None:
         f = np.eye(4)
@@ -336,14 +353,9 @@ class ConstantVelocityKalman:
             # the rider was in that model and switched to this one.
             cbar = self.mu @ self.transition
             omega = self.transition * self.mu[:, None] / np.maximum(cbar, 1e-300)[None, :]
-            xs = np.array([kf.x for kf in self.models])
-            ps = [kf.P for kf in self.models]
+            xs, ps = [kf.x for kf in self.models], [kf.P for kf in self.models]
             for j, kf in enumerate(self.models):
-                x0 = omega[:, j] @ xs
-                d = xs - x0
-                kf.x = x0
-                kf.P = sum(omega[i, j] * (ps[i] + np.outer(d[i], d[i]))
-                           for i in range(len(self.models)))
+                kf.x, kf.P = _mixture(omega[:, j], xs, ps)
             self.mu = cbar
         for kf, sigma in zip(self.models, self.accel_sigmas):
             kf.predict(F=f, Q=_white_acceleration_q(dt, sigma))
@@ -1092,12 +1104,13 @@ class CyclistTracker:
         cost = np.full((len(self.tracks), len(measurements)), np.inf)
         for r, track in enumerate(self.tracks):
             for c, meas in enumerate(measurements):
-                y, s = track.filter.innovation(meas)
-                try:
-                    d2 = float(y @ np.linalg.solve(s, y))
-                except np.linalg.LinAlgError:
-                    continue
-                cost[r, c] = d2 + math.log(max(np.linalg.det(s), 1e-12))
+                # y^T s^-1 y and det s of the 2x2 innovation, written out.
+                (y0, y1), ((a, b), (b2, d)) = (v.tolist() for v in track.filter.innovation(meas))
+                det = a * d - b * b2
+                if det == 0.0:
+                    continue  # singular
+                d2 = (d * y0 * y0 - (b + b2) * y0 * y1 + a * y1 * y1) / det
+                cost[r, c] = d2 + math.log(max(det, 1e-12))
                 if d2 > self.params.gate_chi2:
                     cost[r, c] = np.inf
         matches, lost, new = associate(cost, math.inf)  # gated above: barred cells are inf

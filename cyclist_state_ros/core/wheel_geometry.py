@@ -171,37 +171,20 @@ def lean_from_tilt(tilt: np.ndarray, tilt_sigma: np.ndarray, lean_basis: np.ndar
     return np.where(bad, np.nan, lean), np.where(bad, np.inf, sigma)
 
 
-def mid_plane_axis_ratio(outline_ratio: np.ndarray, outline_sigma: np.ndarray,
-                         params: WheelGeometryParams) -> tuple[np.ndarray, np.ndarray]:
+def mid_plane_axis_ratio(outline_ratio: float, outline_sigma: float,
+                         params: WheelGeometryParams) -> tuple[float, float]:
     """|n . d| of the tyre's circle (and its std) from the axis ratio q of the ellipse round
     its outline. A tyre of round cross-section (tube radius w / 2) is its tube's centre circle
     (radius r - w / 2) grown by w / 2 all round: across the line of sight both semi-axes gain
     w / 2, the major stays r, so q = rho (1 - k) + k with k = tyre_width / (2 r), i.e.
     rho = (q - k) / (1 - k); the std adds the tread and wheel size priors' spread through k."""
-    q = np.asarray(outline_ratio, dtype=float)
     k = params.tyre_width / (2.0 * params.radius_mean)
     if k <= 0.0:
-        return q, np.asarray(outline_sigma, dtype=float)
-    rho = np.clip((q - k) / (1.0 - k), 0.0, 1.0)
+        return outline_ratio, outline_sigma
+    rho = min(max((outline_ratio - k) / (1.0 - k), 0.0), 1.0)
     k_sigma = k * math.hypot(params.tyre_width_sigma / params.tyre_width,
                              params.radius_sigma / params.radius_mean)
-    sigma = np.hypot(outline_sigma, (1.0 - rho) * k_sigma) / (1.0 - k)
-    return rho, sigma
-
-
-def _mid_plane_shape(q_plane: np.ndarray, rel_sigma: np.ndarray, params: WheelGeometryParams
-                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The tyre outline's quadratic forms (N, 2, 2) on the plane across the line of sight ->
-    the tyre circle's semi-major, |n . d| and its std, and the major axis direction (N, 2).
-    rel_sigma: pixel noise / semi-major of each ellipse. The outline's major is the tyre's
-    outer diameter in every view; the tread's share is in the minor (mid_plane_axis_ratio)."""
-    evals, evecs = np.linalg.eigh(q_plane)  # ascending: the smallest belongs to the major axis
-    evals = np.maximum(evals, 1e-300)
-    s_major = 1.0 / np.sqrt(evals[:, 0])
-    outline_ratio = np.sqrt(evals[:, 0] / evals[:, 1])
-    ratio, ratio_sigma = mid_plane_axis_ratio(
-        outline_ratio, rel_sigma * np.sqrt(1.0 + outline_ratio ** 2), params)
-    return s_major, ratio, ratio_sigma, evecs[:, :, 0]
+    return rho, math.hypot(outline_sigma, (1.0 - rho) * k_sigma) / (1.0 - k)
 
 
 def heading_candidates(bearing: float, delta: float) -> np.ndarray:
@@ -218,45 +201,169 @@ def wrap_angle(a: np.ndarray | float) -> np.ndarray | float:
     return np.pi - np.mod(np.pi - np.asarray(a, dtype=float), 2.0 * np.pi)
 
 
-def _ellipse_arrays(ellipses: list[Ellipse]) -> np.ndarray:
-    return np.array([[e.center_x, e.center_y, e.semi_major, e.semi_minor, e.angle]
-                     for e in ellipses], dtype=float).reshape(-1, 5)
+def _inv2(a: float, b: float, d: float) -> tuple[float, float, float]:
+    """Inverse of the symmetric 2x2 [[a, b], [b, d]] as (a', b', d'); NaN when singular."""
+    det = a * d - b * b
+    if det == 0.0:
+        return math.nan, math.nan, math.nan
+    return d / det, -b / det, a / det
 
 
-def _quadratic_forms(params: np.ndarray) -> np.ndarray:
-    """(N, 5) ellipse parameters -> (N, 2, 2) Q with (x - c)^T Q (x - c) = 1 on the ellipse."""
-    c, s = np.cos(params[:, 4]), np.sin(params[:, 4])
-    ia, ib = 1.0 / params[:, 2] ** 2, 1.0 / params[:, 3] ** 2  # R diag(ia, ib) R^T, written out
-    q = np.empty((len(params), 2, 2))
-    q[:, 0, 0] = c * c * ia + s * s * ib
-    q[:, 1, 1] = s * s * ia + c * c * ib
-    q[:, 0, 1] = q[:, 1, 0] = c * s * (ia - ib)
-    return q
+class _CameraTerms:
+    """A camera's mounting as plain floats, for the per-wheel scalar loop."""
+
+    def __init__(self, camera: CameraModel) -> None:
+        self.r = camera.rotation_base_from_optical.tolist()  # rows of base_from_optical
+        self.px, self.py, self.pz = camera.position.tolist()
+        self.fx, self.fy, self.cx, self.cy = camera.fx, camera.fy, camera.cx, camera.cy
+        self.forward = (math.cos(camera.yaw), math.sin(camera.yaw))
+
+    def ray(self, u: float, v: float) -> tuple[float, float, float]:
+        """Pixel -> ray direction in base_link (not normalised)."""
+        xo, yo = (u - self.cx) / self.fx, (v - self.cy) / self.fy
+        r = self.r
+        return (r[0][0] * xo + r[0][1] * yo + r[0][2], r[1][0] * xo + r[1][1] * yo + r[1][2],
+                r[2][0] * xo + r[2][1] * yo + r[2][2])
+
+    def ground(self, u: float, v: float) -> tuple[float, float]:
+        """Pixel -> its ray's point on the road (z = 0); NaN where the ray misses it."""
+        dx, dy, dz = self.ray(u, v)
+        norm = math.sqrt(dx * dx + dy * dy + dz * dz)
+        if not dz / norm < -1e-9:  # CameraModel.pixel_to_plane's test
+            return math.nan, math.nan
+        s = -self.pz / dz
+        return self.px + s * dx, self.py + s * dy
 
 
-def _lowest_points(params: np.ndarray) -> np.ndarray:
-    """(N, 5) ellipses -> (N, 2) image points of largest y (core.ellipse.ellipse_lowest_point,
-    vectorised: y(t) = cy + a s cos t + b c sin t is largest at t = atan2(b c, a s))."""
-    c, s = np.cos(params[:, 4]), np.sin(params[:, 4])
-    a, b = params[:, 2], params[:, 3]
-    t = np.arctan2(b * c, a * s)
-    x = params[:, 0] + a * c * np.cos(t) - b * s * np.sin(t)
-    y = params[:, 1] + np.sqrt((a * s) ** 2 + (b * c) ** 2)
-    return np.stack([x, y], axis=1)
+def _one_wheel(cx: float, cy: float, a: float, b: float, angle: float, boxed: bool,
+               backed: float, cam: _CameraTerms, params: WheelGeometryParams) -> tuple:
+    """One ellipse's estimates (see wheels_on_ground), in plain floats: for the handful of
+    wheels of a frame, numpy's per-call overhead is most of the time of a vectorised version."""
+    sigma_px = (max(params.box_ellipse_noise_frac * a, params.ellipse_noise_px) if boxed
+                else params.ellipse_noise_px)
+    # A box's inscribed ellipse is never trusted more than a fit. place_px: the std of the
+    # centre and semi-major, which a fit backed by less of its outline gets less right.
+    missing = min(max(1.0 - (0.0 if math.isnan(backed) else backed), 0.0), 1.0)  # NaN: none
+    place_px = sigma_px if boxed else max(sigma_px, params.support_noise_px * missing)
+    ca, sa = math.cos(angle), math.sin(angle)
 
+    # (a) ground contact of the ellipse's lowest image point (y(t) = cy + a s cos t + b c sin t
+    # is largest at t = atan2(b c, a s)); its Jacobian by finite differences.
+    t = math.atan2(b * ca, a * sa)
+    lu = cx + a * ca * math.cos(t) - b * sa * math.sin(t)
+    lv = cy + math.hypot(a * sa, b * ca)
+    step = 0.5
+    g0x, g0y = cam.ground(lu, lv)
+    gux, guy = cam.ground(lu + step, lv)
+    gvx, gvy = cam.ground(lu, lv + step)
+    hit = not (math.isnan(g0x) or math.isnan(gux) or math.isnan(gvx))
+    j00, j10 = (gux - g0x) / step, (guy - g0y) / step  # d ground / d u
+    j01, j11 = (gvx - g0x) / step, (gvy - g0y) / step  # d ground / d v
+    # Lowest point = centre + half height: both noisy; pitch shifts v by fy * pitch error.
+    du = 2.0 * place_px ** 2
+    dv = du + (cam.fy * params.pitch_sigma) ** 2
+    model_var = params.model_sigma ** 2
+    c00 = j00 * j00 * du + j01 * j01 * dv + model_var
+    c01 = j00 * j10 * du + j01 * j11 * dv
+    c11 = j10 * j10 * du + j11 * j11 * dv + model_var
 
-def _cross(u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    # np.cross is slow on many tiny rows.
-    return np.stack([u[:, 1] * v[:, 2] - u[:, 2] * v[:, 1], u[:, 2] * v[:, 0] - u[:, 0] * v[:, 2],
-                     u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]], axis=1)
+    # (b) apparent size: pull the image ellipse back onto the plane perpendicular to the ray.
+    d0, d1 = (cx - cam.cx) / cam.fx, (cy - cam.cy) / cam.fy
+    norm = math.sqrt(d0 * d0 + d1 * d1 + 1.0)
+    d0, d1, d2 = d0 / norm, d1 / norm, 1.0 / norm
+    r = cam.r
+    up0, up1, up2 = r[2][0], r[2][1], r[2][2]  # base_link's z in the optical frame
+    dot = d0 * up0 + d1 * up1 + d2 * up2
+    m0, m1, m2 = up0 - dot * d0, up1 - dot * d1, up2 - dot * d2
+    norm = math.sqrt(m0 * m0 + m1 * m1 + m2 * m2)
+    m0, m1, m2 = m0 / norm, m1 / norm, m2 / norm
+    n0, n1, n2 = d1 * m2 - d2 * m1, d2 * m0 - d0 * m2, d0 * m1 - d1 * m0  # d x m
+    # Pinhole Jacobian at unit range along the ray, du = fx / Z (dX - X/Z dZ), applied to the
+    # plane's axes m and n: rows pixel u, v; columns m, n.
+    xn, yn = d0 / d2, d1 / d2
+    ku, kv = cam.fx / d2, cam.fy / d2
+    a00, a01 = ku * (m0 - xn * m2), ku * (n0 - xn * n2)
+    a10, a11 = kv * (m1 - yn * m2), kv * (n1 - yn * n2)
+    ia, ib = 1.0 / (a * a), 1.0 / (b * b)  # the image ellipse's quadratic form R diag R^T
+    q00 = ca * ca * ia + sa * sa * ib
+    q11 = sa * sa * ia + ca * ca * ib
+    q01 = ca * sa * (ia - ib)
+    # On the plane: J^T Q J.
+    t00, t01 = q00 * a00 + q01 * a10, q00 * a01 + q01 * a11
+    t10, t11 = q01 * a00 + q11 * a10, q01 * a01 + q11 * a11
+    p00 = a00 * t00 + a10 * t10
+    p01 = a00 * t01 + a10 * t11
+    p11 = a01 * t01 + a11 * t11
+    # Its eigenvalues: the larger by the stable root, the smaller (the major axis') from the
+    # determinant, which keeps its precision for thin ellipses.
+    half_tr, half_diff = 0.5 * (p00 + p11), 0.5 * (p00 - p11)
+    lam1 = max(half_tr + math.hypot(half_diff, p01), 1e-300)
+    lam0 = max((p00 * p11 - p01 * p01) / lam1, 1e-300)
+    # The major axis' direction: the eigenvector of lam0, from the better-conditioned row.
+    if abs(p00 - lam0) >= abs(p11 - lam0):
+        e0, e1 = -p01, p00 - lam0
+        if e0 == 0.0 and e1 == 0.0:
+            e0, e1 = 1.0, 0.0
+    else:
+        e0, e1 = p11 - lam0, -p01
+        if e0 == 0.0 and e1 == 0.0:
+            e0, e1 = 0.0, 1.0
+    s_major = 1.0 / math.sqrt(lam0)
+    outline_ratio = math.sqrt(lam0 / lam1)
+    outline_sigma = sigma_px / a * math.sqrt(1.0 + outline_ratio ** 2)
+    ratio, ratio_sigma = mid_plane_axis_ratio(outline_ratio, outline_sigma, params)
 
+    dist = params.radius_mean / s_major
+    b0 = r[0][0] * d0 + r[0][1] * d1 + r[0][2] * d2  # the ray in base_link
+    b1 = r[1][0] * d0 + r[1][1] * d1 + r[1][2] * d2
+    sx, sy = cam.px + dist * b0, cam.py + dist * b1
+    horiz = math.hypot(b0, b1)
+    bx, by = b0 / max(horiz, 1e-12), b1 / max(horiz, 1e-12)
+    # Range error: diameter prior spread and the semi-major's pixel noise; across: centre noise.
+    # The diameter prior's error is the same in every frame of one bicycle: inflate it so a
+    # filter averaging frames does not treat it as independent noise.
+    rel_sigma = math.hypot(params.radius_sigma / params.radius_mean
+                           * math.sqrt(params.size_error_frames), place_px / a)
+    along_var = (dist * horiz * rel_sigma) ** 2
+    across_var = (dist * place_px / cam.fx) ** 2
+    s00 = along_var * bx * bx + across_var * by * by + model_var
+    s01 = (along_var - across_var) * bx * by
+    s11 = along_var * by * by + across_var * bx * bx + model_var
 
-def _information_fuse(xa: np.ndarray, pa: np.ndarray, xb: np.ndarray,
-                      pb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    ia, ib = np.linalg.inv(pa), np.linalg.inv(pb)
-    p = np.linalg.inv(ia + ib)
-    x = (p @ (ia @ xa[..., None] + ib @ xb[..., None]))[..., 0]
-    return x, 0.5 * (p + np.swapaxes(p, -1, -2))
+    # Information-form fusion of the two.
+    i00, i01, i11 = _inv2(c00, c01, c11)
+    k00, k01, k11 = _inv2(s00, s01, s11)
+    f00, f01, f11 = _inv2(i00 + k00, i01 + k01, i11 + k11)
+    hx = i00 * g0x + i01 * g0y + k00 * sx + k01 * sy
+    hy = i01 * g0x + i11 * g0y + k01 * sx + k11 * sy
+    x, y = f00 * hx + f01 * hy, f01 * hx + f11 * hy
+    range_m = math.hypot(x - cam.px, y - cam.py)
+    ahead = (g0x - cam.px) * cam.forward[0] + (g0y - cam.py) * cam.forward[1] > 0.0
+
+    # Heading cue: |n . d| = cos(elev) |sin(heading - bearing)| (the tread's share taken out).
+    # arcsin is flat near 90 deg and the ratio is capped at cos(elev), so a linearised std (and
+    # the point estimate) would be biased there: use the interval that ratio +- 1 std maps to.
+    ce = max(horiz, 1e-9)
+    delta_lo = math.asin(min(max((ratio - ratio_sigma) / ce, 0.0), 1.0))
+    delta_hi = math.asin(min(max((ratio + ratio_sigma) / ce, 0.0), 1.0))
+    bearing = math.atan2(y - cam.py, x - cam.px)
+    # Lean cue: the major axis' tilt from the vertical m toward n (folded into (-pi/2, pi/2]).
+    # An ellipse's orientation is known to about sigma / (a - b) (sigma / a when thin, as the
+    # evaluation's noise model): nothing for a near-circle; a box's inscribed ellipse is upright
+    # whatever the lean.
+    tilt = math.atan(e1 / (1e-12 if abs(e0) < 1e-12 else e0))
+    tilt_sigma = math.nan if boxed else min(sigma_px / max(a - b, 1e-6), math.pi)
+    # A circle of normal n seen along d keeps its full-length diameter along n x d. With heading
+    # psi and lean phi (+ left), n = cos(phi) (-sin psi, cos psi, 0) - sin(phi) z: the crosses of
+    # x, y and -z with d, in the (m, n) plane, give the tilt of any heading and lean. For an
+    # axis e, (e x d) . m = e . (d x m) = e . n and (e x d) . n = e . (d x n) = -e . m.
+    lean_basis = []
+    for row, sign in zip(r, (1.0, 1.0, -1.0)):
+        lean_basis.append(((row[0] * n0 + row[1] * n1 + row[2] * n2) * sign,
+                           -(row[0] * m0 + row[1] * m1 + row[2] * m2) * sign))
+    return (hit, ahead, x, y, f00, f01, f11, g0x, g0y, c00, c01, c11, sx, sy,
+            s00, s01, s11, ratio, ratio_sigma, bearing, horiz, 0.5 * (delta_lo + delta_hi),
+            max(0.5 * (delta_hi - delta_lo), 1e-3), range_m, tilt, tilt_sigma, lean_basis)
 
 
 def wheels_on_ground(ellipses: list[Ellipse], camera: CameraModel,
@@ -269,136 +376,53 @@ def wheels_on_ground(ellipses: list[Ellipse], camera: CameraModel,
     box_ellipse_noise_frac of its semi-major, no lean cue). support: (N,) the fitter's support
     of each ellipse (pixel noise grows as it falls, support_noise_px); None: exact outlines
     with ellipse_noise_px of noise (ground truth)."""
-    e = _ellipse_arrays(ellipses)
-    n = len(e)
-    boxed = (np.zeros(n, dtype=bool) if from_box is None
-             else np.asarray(from_box, dtype=bool).reshape(-1))
+    n = len(ellipses)
+    boxed = ([False] * n if from_box is None
+             else np.asarray(from_box, dtype=bool).reshape(-1).tolist())
     if len(boxed) != n:
         raise ValueError(f'from_box has {len(boxed)} entries for {n} ellipses')
-    backed = (np.ones(n) if support is None
-              else np.asarray(support, dtype=float).reshape(-1))
+    backed = ([1.0] * n if support is None
+              else np.asarray(support, dtype=float).reshape(-1).tolist())
     if len(backed) != n:
         raise ValueError(f'support has {len(backed)} entries for {n} ellipses')
-    reason = [''] * n
-    finite = np.all(np.isfinite(e), axis=1)
-    for i in np.flatnonzero(~finite):
-        reason[i] = 'non-finite ellipse parameter'
-    safe = np.where(finite[:, None], e, np.array([1.0, 1.0, 10.0, 10.0, 0.0]))
-    small = finite & ((safe[:, 3] <= 0.0) | (safe[:, 2] < params.min_semi_major_px))
-    for i in np.flatnonzero(small):
-        reason[i] = (f'degenerate ellipse (semi-axes {e[i, 2]:.2f}, {e[i, 3]:.2f} px; need '
-                     f'minor > 0 and major >= {params.min_semi_major_px} px)')
-    safe[small, 2:4] = 10.0
-    ok = finite & ~small
-
-    # A box's inscribed ellipse is never trusted more than a fit. place_px: the std of the
-    # centre and semi-major, which a fit backed by less of its outline gets less right.
-    sigma_px = np.where(boxed, np.maximum(params.box_ellipse_noise_frac * safe[:, 2],
-                                          params.ellipse_noise_px), params.ellipse_noise_px)
-    missing = np.clip(1.0 - np.where(np.isnan(backed), 0.0, backed), 0.0, 1.0)  # NaN: none
-    place_px = np.where(boxed, sigma_px, np.maximum(sigma_px, params.support_noise_px * missing))
-    # (a) ground contact of the lowest image point, Jacobian by finite differences (one call).
-    lowest = _lowest_points(safe)
-    step = 0.5
-    probe = np.concatenate([lowest, lowest + [step, 0.0], lowest + [0.0, step]])
-    ground, hits = camera.pixel_to_plane(probe, 0.0)
-    g0, gu, gv = ground[:n, :2], ground[n:2 * n, :2], ground[2 * n:, :2]
-    hit = hits[:n] & hits[n:2 * n] & hits[2 * n:]
-    for i in np.flatnonzero(ok & ~hit):
-        reason[i] = 'lowest point at or above the horizon: no ground intersection'
-    ok &= hit
-    jac = np.stack([(gu - g0) / step, (gv - g0) / step], axis=-1)  # (N, 2 ground, 2 pixel)
-    # Lowest point = centre + half height: both noisy; pitch shifts v by fy * pitch error.
-    pix_cov = np.zeros((n, 2, 2))
-    pix_cov[:, 0, 0] = 2.0 * place_px ** 2
-    pix_cov[:, 1, 1] = 2.0 * place_px ** 2 + (camera.fy * params.pitch_sigma) ** 2
-    contact_cov = jac @ pix_cov @ np.swapaxes(jac, 1, 2) + params.model_sigma ** 2 * np.eye(2)
-
-    # (b) apparent size: pull the image ellipse back onto the plane perpendicular to the ray.
-    centres = safe[:, :2]
-    d_opt = np.stack([(centres[:, 0] - camera.cx) / camera.fx,
-                      (centres[:, 1] - camera.cy) / camera.fy, np.ones(n)], axis=1)
-    d_opt /= np.linalg.norm(d_opt, axis=1, keepdims=True)
-    r_opt = camera.rotation_base_from_optical  # columns: optical axes in base_link
-    up_opt = r_opt.T @ np.array([0.0, 0.0, 1.0])
-    m = up_opt[None, :] - (d_opt @ up_opt)[:, None] * d_opt
-    m /= np.linalg.norm(m, axis=1, keepdims=True)
-    m2 = _cross(d_opt, m)
-    # Pinhole Jacobian at unit range along the ray: du = fx / Z (dX - X/Z dZ), Z = d_z.
-    xn, yn, dz = d_opt[:, 0] / d_opt[:, 2], d_opt[:, 1] / d_opt[:, 2], d_opt[:, 2]
-    # (N, 2 pixel, 2 plane): that Jacobian applied to the plane's axes m and m2.
-    axes = np.stack([m, m2], axis=-1)  # (N, 3, 2)
-    j2 = np.stack([(camera.fx / dz)[:, None] * (axes[:, 0] - xn[:, None] * axes[:, 2]),
-                   (camera.fy / dz)[:, None] * (axes[:, 1] - yn[:, None] * axes[:, 2])], axis=1)
-    q_plane = np.swapaxes(j2, 1, 2) @ _quadratic_forms(safe) @ j2
-    s_major, ratio, ratio_sigma, major_dir = _mid_plane_shape(
-        q_plane, sigma_px / safe[:, 2], params)
-    r_mean, r_sigma = params.radius_mean, params.radius_sigma
-    dist = r_mean / s_major
-    d_base = d_opt @ r_opt.T
-    centre_3d = camera.position + dist[:, None] * d_base
-    horiz = np.linalg.norm(d_base[:, :2], axis=1)
-    bearing_dir = d_base[:, :2] / np.maximum(horiz, 1e-12)[:, None]
-    # Range error: diameter prior spread and the semi-major's pixel noise; across: centre noise.
-    # The diameter prior's error is the same in every frame of one bicycle: inflate it so a
-    # filter averaging frames does not treat it as independent noise.
-    rel_sigma = np.hypot(r_sigma / r_mean * math.sqrt(params.size_error_frames),
-                         place_px / safe[:, 2])
-    along_sigma = dist * horiz * rel_sigma
-    across_sigma = dist * place_px / camera.fx
-    across_dir = np.stack([-bearing_dir[:, 1], bearing_dir[:, 0]], axis=1)
-    size_cov = (along_sigma[:, None, None] ** 2 * bearing_dir[:, :, None] * bearing_dir[:, None, :]
-                + across_sigma[:, None, None] ** 2 * across_dir[:, :, None] * across_dir[:, None, :]
-                + params.model_sigma ** 2 * np.eye(2))
-    size_xy = centre_3d[:, :2]
-
-    xy, cov = _information_fuse(g0, contact_cov, size_xy, size_cov)
-    rel = xy - camera.position[:2]
-    range_m = np.linalg.norm(rel, axis=1)
-    far = ok & (range_m > params.max_range)
-    for i in np.flatnonzero(far):
-        reason[i] = f'wheel at {range_m[i]:.1f} m, beyond max_range {params.max_range} m'
-    ok &= ~far
-    # The size estimate sits behind the camera only for nonsense ellipses.
-    forward = np.array([math.cos(camera.yaw), math.sin(camera.yaw)])
-    behind = ok & ((g0 - camera.position[:2]) @ forward <= 0.0)
-    for i in np.flatnonzero(behind):
-        reason[i] = 'ground point behind the camera'
-    ok &= ~behind
-
-    # Heading cue: |n . d| = cos(elev) |sin(heading - bearing)| (the tread's share taken out).
-    cos_elev = horiz
-    # arcsin is flat near 90 deg and the ratio is capped at cos(elev), so a linearised std (and
-    # the point estimate) would be biased there: use the interval that ratio +- 1 std maps to.
-    ce = np.maximum(cos_elev, 1e-9)
-    delta_lo = np.arcsin(np.clip((ratio - ratio_sigma) / ce, 0.0, 1.0))
-    delta_hi = np.arcsin(np.clip((ratio + ratio_sigma) / ce, 0.0, 1.0))
-    delta = 0.5 * (delta_lo + delta_hi)
-    delta_sigma = np.maximum(0.5 * (delta_hi - delta_lo), 1e-3)
-    bearing = np.arctan2(rel[:, 1], rel[:, 0])
-    # Lean cue: the major axis' tilt from the vertical m toward m2 (folded into (-pi/2, pi/2]).
-    # An ellipse's orientation is known to about sigma / (a - b) (sigma / a when thin, as the
-    # evaluation's noise model): nothing for a near-circle.
-    tilt = np.arctan(major_dir[:, 1] / np.where(np.abs(major_dir[:, 0]) < 1e-12, 1e-12,
-                                                major_dir[:, 0]))
-    tilt_sigma = np.minimum(sigma_px / np.maximum(safe[:, 2] - safe[:, 3], 1e-6), math.pi)
-    tilt_sigma[boxed] = np.nan  # a box's inscribed ellipse is upright whatever the lean
-    # A circle of normal n seen along d keeps its full-length diameter along n x d. With heading
-    # psi and lean phi (+ left), n = cos(phi) (-sin psi, cos psi, 0) - sin(phi) z: the crosses of
-    # x, y and -z with d, in the (m, m2) plane, give the tilt of any heading and lean. For an
-    # axis e, (e x d) . m = e . (d x m) = e . m2 and (e x d) . m2 = e . (d x m2) = -e . m.
-    m_base, m2_base = m @ r_opt.T, m2 @ r_opt.T
-    axis_sign = np.array([1.0, 1.0, -1.0])
-    lean_basis = np.stack([m2_base * axis_sign, -m_base * axis_sign], -1)
-
-    nan2 = np.full(2, np.nan)
-    for arr in (xy, g0, size_xy):
-        arr[~ok] = nan2
-    for arr in (cov, contact_cov, size_cov):
-        arr[~ok] = np.nan
-    return WheelsOnGround(valid=ok, xy=xy, cov=cov, contact_xy=g0, contact_cov=contact_cov,
-                          size_xy=size_xy, size_cov=size_cov, axis_ratio=ratio,
-                          ratio_sigma=ratio_sigma, bearing=bearing,
-                          cos_elevation=cos_elev, delta=delta, delta_sigma=delta_sigma,
-                          semi_major_px=safe[:, 2], range_m=range_m, tilt=tilt,
-                          tilt_sigma=tilt_sigma, lean_basis=lean_basis, reason=reason)
+    cam = _CameraTerms(camera)
+    reason, valid, rows, semi_major, lean_basis = [], [], [], [], []
+    for e, box, sup in zip(ellipses, boxed, backed):
+        shape = (e.center_x, e.center_y, e.semi_major, e.semi_minor, e.angle)
+        why = ''
+        if not all(map(math.isfinite, shape)):
+            why, shape = 'non-finite ellipse parameter', (1.0, 1.0, 10.0, 10.0, 0.0)
+        elif e.semi_minor <= 0.0 or e.semi_major < params.min_semi_major_px:
+            why = (f'degenerate ellipse (semi-axes {e.semi_major:.2f}, {e.semi_minor:.2f} px; '
+                   f'need minor > 0 and major >= {params.min_semi_major_px} px)')
+            shape = shape[:2] + (10.0, 10.0) + shape[4:]
+        row = _one_wheel(*shape, box, sup, cam, params)
+        hit, ahead, range_m = row[0], row[1], row[23]
+        if why:
+            pass
+        elif not hit:
+            why = 'lowest point at or above the horizon: no ground intersection'
+        elif range_m > params.max_range:
+            why = f'wheel at {range_m:.1f} m, beyond max_range {params.max_range} m'
+        elif not ahead:  # the size estimate sits behind the camera only for nonsense ellipses
+            why = 'ground point behind the camera'
+        if why:  # no ground point: the position's estimates go (the cues stay, unused)
+            row = row[:2] + (math.nan,) * 15 + row[17:]
+        reason.append(why)
+        valid.append(not why)
+        rows.append(row[2:26])
+        semi_major.append(shape[2])
+        lean_basis.append(row[26])
+    cols = np.array(rows, dtype=float).reshape(-1, 24)
+    cov_index = [2, 3, 3, 4]  # xx, xy, xy, yy
+    return WheelsOnGround(valid=np.array(valid, dtype=bool), xy=cols[:, 0:2],
+                          cov=cols[:, cov_index].reshape(-1, 2, 2), contact_xy=cols[:, 5:7],
+                          contact_cov=cols[:, [i + 5 for i in cov_index]].reshape(-1, 2, 2),
+                          size_xy=cols[:, 10:12],
+                          size_cov=cols[:, [i + 10 for i in cov_index]].reshape(-1, 2, 2),
+                          axis_ratio=cols[:, 15], ratio_sigma=cols[:, 16], bearing=cols[:, 17],
+                          cos_elevation=cols[:, 18], delta=cols[:, 19], delta_sigma=cols[:, 20],
+                          semi_major_px=np.array(semi_major, dtype=float), range_m=cols[:, 21],
+                          tilt=cols[:, 22], tilt_sigma=cols[:, 23],
+                          lean_basis=np.array(lean_basis, dtype=float).reshape(-1, 3, 2),
+                          reason=reason)
