@@ -11,6 +11,7 @@ when the mean path collides, else the median among colliding hypotheses (+inf wh
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property, lru_cache
 import math
 from typing import NamedTuple
 
@@ -111,10 +112,12 @@ class CollisionParams:
             raise ValueError(f'need lean_weave_frames <= lean_weave_window, got '
                              f'{self.lean_weave_frames}, {self.lean_weave_window}')
 
-    @property
+    @cached_property
     def times(self) -> np.ndarray:
         n = int(round(self.horizon_s / self.path_dt))
-        return np.arange(n + 1) * self.path_dt
+        times = np.arange(n + 1) * self.path_dt
+        times.setflags(write=False)  # cached: shared by every call
+        return times
 
 
 def ego_poses(speed: float, yaw_rate: float, times: np.ndarray) -> np.ndarray:
@@ -122,6 +125,14 @@ def ego_poses(speed: float, yaw_rate: float, times: np.ndarray) -> np.ndarray:
     xy, yaw = ct_propagate(np.zeros((len(times), 2)), np.zeros(len(times)),
                            np.full(len(times), speed), np.full(len(times), yaw_rate), times)
     return np.column_stack([xy, yaw])
+
+
+@lru_cache(maxsize=4)
+def _frame_ego_poses(speed: float, yaw_rate: float, params: CollisionParams) -> np.ndarray:
+    """ego_poses at params.times, once per frame however many cyclists are assessed."""
+    poses = ego_poses(speed, yaw_rate, params.times)
+    poses.setflags(write=False)
+    return poses
 
 
 def predict_paths(motion: MotionSamples, times: np.ndarray, accel: np.ndarray | None = None,
@@ -149,10 +160,13 @@ def predict_paths(motion: MotionSamples, times: np.ndarray, accel: np.ndarray | 
     # Integrate the arc step by step at the mid-step heading (exact enough at 0.1 s steps).
     step = np.diff(distance, axis=1)
     mid = 0.5 * (heading[:, 1:] + heading[:, :-1])
-    xy = np.zeros((n, t.shape[1], 2))
-    xy[:, 1:, 0] = np.cumsum(step * np.cos(mid), axis=1)
-    xy[:, 1:, 1] = np.cumsum(step * np.sin(mid), axis=1)
-    return xy + motion.xy[:, None, :]
+    # x and y as contiguous planes (an interleaved (n, T, 2) array makes every write strided).
+    xy = np.empty((2, n, t.shape[1]))
+    for k, trig in enumerate((np.cos, np.sin)):
+        xy[k, :, 0] = 0.0
+        np.cumsum(step * trig(mid), axis=1, out=xy[k, :, 1:])
+        xy[k] += motion.xy[:, k, None]
+    return np.moveaxis(xy, 0, -1)
 
 
 def _to_ego_frames(paths: np.ndarray, poses: np.ndarray) -> np.ndarray:
@@ -160,7 +174,10 @@ def _to_ego_frames(paths: np.ndarray, poses: np.ndarray) -> np.ndarray:
     c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
     dx = paths[..., 0] - poses[:, 0]
     dy = paths[..., 1] - poses[:, 1]
-    return np.stack([c * dx + s * dy, -s * dx + c * dy], axis=-1)
+    out = np.empty((2,) + dx.shape)  # planes, as predict_paths' (no strided writes)
+    out[0] = c * dx + s * dy
+    out[1] = -s * dx + c * dy
+    return np.moveaxis(out, 0, -1)
 
 
 def first_inside(paths: np.ndarray, poses: np.ndarray, times: np.ndarray, ego: EgoVehicle,
@@ -265,7 +282,7 @@ def assess(track: Track, ego: EgoVehicle, ego_speed: float, ego_yaw_rate: float,
     (Prediction.speed_change); it stays carried while the slope keeps that sign and
     accel_hold_significance of its stds."""
     times = params.times
-    poses = ego_poses(ego_speed, ego_yaw_rate, times)
+    poses = _frame_ego_poses(float(ego_speed), float(ego_yaw_rate), params)
     samples = track.filter.samples(params.n_samples, rng)
     # Observed braking (or speeding up) carries on over the horizon, with its uncertainty.
     a_mean, a_sigma = track.acceleration(params.accel_window)
@@ -326,7 +343,7 @@ def _prediction(paths: np.ndarray, ttc_all: np.ndarray, ego: EgoVehicle) -> Pred
         ttc = math.inf
     distance = float(ego.distance(mean_path[0, 0]))
     return Prediction(probability=probability, time_to_collision=ttc, distance=distance,
-                      path=mean_path[0])
+                      path=np.ascontiguousarray(mean_path[0]))  # not a view of all the paths
 
 
 def _alarm(prediction: Prediction, params: CollisionParams) -> tuple[int, float, float]:

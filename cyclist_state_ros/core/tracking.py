@@ -974,8 +974,11 @@ class Track:
         """Least-squares slope of the last `window` (unwrapped) headings, rad/s, and its std."""
         if len(self.heading_history) < 4:
             return 0.0, math.inf
-        t, h = np.array(self.heading_history)[-max(window, 4):].T
-        return _slope(list(zip(t, np.unwrap(h))), window, min_span_s)
+        recent = list(self.heading_history)[-max(window, 4):]
+        unwrapped = [recent[0]]
+        for t, h in recent[1:]:  # np.unwrap: each step taken the short way round
+            unwrapped.append((t, unwrapped[-1][1] + wrap_angle(h - unwrapped[-1][1])))
+        return _slope(unwrapped, window, min_span_s)
 
 
 def _frame_spans(times: np.ndarray, max_span_s: float = 0.3) -> np.ndarray:
@@ -1011,13 +1014,18 @@ def _slope(history, window: int, min_span_s: float) -> tuple[float, float]:
     """Least-squares slope of (time, value) pairs (the last `window`) and its std."""
     if len(history) < 4:
         return 0.0, math.inf
-    t, v = np.array(history)[-max(window, 4):].T
+    # Plain floats: numpy's per-call overhead is most of the time on a handful of points.
+    recent = list(history)[-max(window, 4):]
+    t, v = [p[0] for p in recent], [p[1] for p in recent]
     if t[-1] - t[0] < min_span_s:
         return 0.0, math.inf
-    tc = t - t.mean()
-    slope = float(tc @ (v - v.mean()) / (tc @ tc))
-    resid = v - v.mean() - slope * tc
-    sigma = math.sqrt(max(resid @ resid / max(len(t) - 2, 1), 1e-4) / (tc @ tc))
+    n = len(t)
+    t_mean, v_mean = sum(t) / n, sum(v) / n
+    tc, vc = [x - t_mean for x in t], [y - v_mean for y in v]
+    stt = sum(x * x for x in tc)
+    slope = sum(x * y for x, y in zip(tc, vc)) / stt
+    rss = sum((y - slope * x) ** 2 for x, y in zip(tc, vc))
+    sigma = math.sqrt(max(rss / max(n - 2, 1), 1e-4) / stt)
     return slope, sigma
 
 
