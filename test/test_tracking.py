@@ -133,6 +133,7 @@ def test_systematic_resampling_matches_filterpy():
 
 def test_turn_rate_is_the_heading_slope_across_the_wrap():
     from cyclist_state_ros.core.tracking import Track
+    from cyclist_state_ros.core.wheel_geometry import wrap_angle
     track = Track(id='t', filter=None, life=None)
     for k in range(8):  # 0.5 rad/s through +-pi
         track.heading_history.append((0.1 * k, math.remainder(3.0 + 0.05 * k, 2 * math.pi)))
@@ -314,6 +315,7 @@ def test_turn_rate_is_measured_on_the_responsive_model():
     assert abs(filt.responsive_heading() - truth) < abs(filt.heading() - truth)
     from cyclist_state_ros.core.cyclist_association import TrackLife, TrackLifeParams
     from cyclist_state_ros.core.tracking import Track
+    from cyclist_state_ros.core.wheel_geometry import wrap_angle
     track = Track(id='t', filter=filt, life=TrackLife(TrackLifeParams()), updates=10)
     track.record_speed(1.0)
     assert track.heading_history[-1][1] == pytest.approx(filt.responsive_heading())
@@ -423,6 +425,7 @@ def _track_with_leans(omegas, sigma=0.05):
     """A confirmed track whose lean history holds these yaw rates, one per 0.1 s frame."""
     from cyclist_state_ros.core.cyclist_association import TrackLife, TrackLifeParams
     from cyclist_state_ros.core.tracking import Track
+    from cyclist_state_ros.core.wheel_geometry import wrap_angle
     life = TrackLife(TrackLifeParams())
     track = Track(id='cyclist_1', filter=None, life=life)
     for k, w in enumerate(omegas):
@@ -534,6 +537,7 @@ def test_lean_of_a_stopped_rider_is_not_a_yaw_rate():
     from cyclist_state_ros.core.cyclist_association import (PairingParams, TrackLife,
                                                             TrackLifeParams, pair_wheels)
     from cyclist_state_ros.core.tracking import Track
+    from cyclist_state_ros.core.wheel_geometry import wrap_angle
     from cyclist_state_ros.core.wheel_geometry import wheels_on_ground
     from collision_sim import wheel_ellipse
     cam = straight_scene((20.0, -2.5), 0.0, 4.0, 4.0, duration=0.1).camera
@@ -718,3 +722,33 @@ def test_roughening_moves_a_fast_particle_across_its_path_no_more_than_a_4_m_s_o
     assert jitter[2.0] == pytest.approx(0.04, rel=0.1)
     assert jitter[4.0] == pytest.approx(0.04, rel=0.1)
     assert jitter[8.0] == pytest.approx(0.02, rel=0.1)
+
+
+def test_speed_and_heading_slopes_are_least_squares_fits_through_the_wrap():
+    """Track.acceleration and Track.turn_rate: the least-squares slope of the last 8 samples (as
+    numpy's polyfit gives it) and its std; the heading taken the short way round at +-pi."""
+    from cyclist_state_ros.core.tracking import Track
+    from cyclist_state_ros.core.wheel_geometry import wrap_angle
+
+    rng = np.random.default_rng(3)
+    t = 10.0 + 0.1 * np.arange(12) + rng.uniform(-0.01, 0.01, 12)
+    speed = 4.0 - 0.8 * t + rng.normal(0.0, 0.05, 12)
+    track = Track(id='cyclist_1', filter=None, life=None)
+    track.speed_history.extend(zip(t.tolist(), speed.tolist()))
+    slope, sigma = track.acceleration(window=8)
+    fit, cov = np.polyfit(t[-8:], speed[-8:], 1, cov='unscaled')
+    resid = speed[-8:] - np.polyval(fit, t[-8:])
+    assert slope == pytest.approx(fit[0], rel=1e-9)
+    assert sigma == pytest.approx(math.sqrt(resid @ resid / 6 * cov[0, 0]), rel=1e-9)
+    # A steady left turn through the heading pi: +0.5 rad/s, not a jump of -2 pi.
+    heading = np.pi - 0.4 + 0.5 * (t - t[0])
+    track.heading_history.extend(zip(t.tolist(), wrap_angle(heading).tolist()))
+    assert np.any(np.diff(wrap_angle(heading[-8:])) < 0)  # it does cross the wrap
+    rate, rate_sigma = track.turn_rate(window=8)
+    assert rate == pytest.approx(0.5, abs=1e-9)
+    assert rate_sigma < 0.1  # the residual floor only
+    # Too few samples or too short a span: no slope.
+    short = Track(id='cyclist_2', filter=None, life=None)
+    short.speed_history.extend([(0.0, 1.0), (0.05, 1.1), (0.1, 1.2), (0.15, 1.3)])
+    assert short.acceleration(min_span_s=0.3) == (0.0, math.inf)
+    assert short.turn_rate() == (0.0, math.inf)
