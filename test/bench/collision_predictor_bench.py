@@ -46,23 +46,32 @@ def main() -> int:
     parser.add_argument('--cyclists', type=int, nargs='+', default=[1, 2, 4, 8])
     parser.add_argument('--frames', type=int, default=100)
     parser.add_argument('--filter', nargs='+', default=['kalman', 'kalman_ct', 'particle'])
+    parser.add_argument('--repeat', type=int, default=1,
+                        help='passes over each scene, a fresh tracker each (the last is printed; '
+                             'test/bench/collision_instructions.sh counts one pass)')
     args = parser.parse_args()
+    if args.repeat < 0:
+        parser.error(f'--repeat must be >= 0, got {args.repeat}')
     params = load_predictor_params()
     print(f'load average {os.getloadavg()[0]:.2f}')
     for name in args.filter:
         tracker_params, collision_params = params.with_filter(name)
         for n in args.cyclists:
             scene, frames = scene_frames(n, args.frames)
-            tracker = CyclistTracker(tracker_params)
-            predictor = CollisionPredictor(params.ego, collision_params)
-            per_cyclist = []
-            for t, frame in frames:
-                start = time.perf_counter()
-                step = tracker.step(t, frame, scene.camera, scene.ego_speed, 0.0)
-                predictor.warnings(t, step.tracks, scene.ego_speed, 0.0)
-                elapsed = (time.perf_counter() - start) * 1e3
-                if len(step.tracks) == n:  # steady state: every cyclist confirmed
-                    per_cyclist.append(elapsed / n)
+            per_cyclist: list[float] = []
+            for _ in range(args.repeat):
+                tracker = CyclistTracker(tracker_params)
+                predictor = CollisionPredictor(params.ego, collision_params)
+                per_cyclist = []
+                for t, frame in frames:
+                    start = time.perf_counter()
+                    step = tracker.step(t, frame, scene.camera, scene.ego_speed, 0.0)
+                    predictor.warnings(t, step.tracks, scene.ego_speed, 0.0)
+                    elapsed = (time.perf_counter() - start) * 1e3
+                    if len(step.tracks) == n:  # steady state: every cyclist confirmed
+                        per_cyclist.append(elapsed / n)
+            if not per_cyclist:
+                continue  # --repeat 0: the set-up alone (collision_instructions.sh)
             a = np.asarray(per_cyclist)
             print(f'{name:10s} {n:2d} cyclists: median {np.median(a):5.2f} ms/update/cyclist  '
                   f'p95 {np.percentile(a, 95):5.2f}  (n={len(a)})')
