@@ -274,18 +274,26 @@ def _white_acceleration_q(dt: float, accel_sigma: float) -> np.ndarray:
     return qm
 
 
+def mahalanobis_2x2(y: np.ndarray, s: np.ndarray) -> tuple[float, float]:
+    """(y^T s^-1 y, det s) of a 2-vector and a 2x2 matrix, written out (numpy's solve and det
+    cost more than the arithmetic on such sizes); (inf, 0) when s is singular."""
+    (y0, y1), ((a, b), (c, d)) = y.tolist(), s.tolist()
+    det = a * d - b * c
+    if det == 0.0:
+        return math.inf, 0.0
+    return (d * y0 * y0 - (b + c) * y0 * y1 + a * y1 * y1) / det, det
+
+
 def innovation_likelihood(kf: KalmanFilter) -> float:
     """kf.likelihood (the density of its last innovation) without scipy's per-call argument
     checks, which took a fifth of an IMM update; the 1- and 2-dimensional innovations (the
     heading's and the position's) in closed form."""
-    y, s = np.atleast_1d(kf.y).tolist(), np.atleast_2d(kf.S).tolist()
+    y, s = np.atleast_1d(kf.y), np.atleast_2d(kf.S)
     if len(y) == 1:
-        det = s[0][0]
-        d2 = y[0] * y[0] / det if det > 0 else 0.0
+        y0, det = float(y[0]), float(s[0, 0])
+        d2 = y0 * y0 / det if det > 0 else 0.0
     elif len(y) == 2:
-        (a, b), (c, d) = s
-        det = a * d - b * c
-        d2 = (d * y[0] * y[0] - (b + c) * y[0] * y[1] + a * y[1] * y[1]) / det if det > 0 else 0.0
+        d2, det = mahalanobis_2x2(y.reshape(2), s)
     else:
         return kf.likelihood
     if not det > 0:
@@ -1112,12 +1120,9 @@ class CyclistTracker:
         cost = np.full((len(self.tracks), len(measurements)), np.inf)
         for r, track in enumerate(self.tracks):
             for c, meas in enumerate(measurements):
-                # y^T s^-1 y and det s of the 2x2 innovation, written out.
-                (y0, y1), ((a, b), (b2, d)) = (v.tolist() for v in track.filter.innovation(meas))
-                det = a * d - b * b2
+                d2, det = mahalanobis_2x2(*track.filter.innovation(meas))
                 if det == 0.0:
                     continue  # singular
-                d2 = (d * y0 * y0 - (b + b2) * y0 * y1 + a * y1 * y1) / det
                 cost[r, c] = d2 + math.log(max(det, 1e-12))
                 if d2 > self.params.gate_chi2:
                     cost[r, c] = np.inf

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
+from typing import NamedTuple
 
 import numpy as np
 
@@ -235,8 +236,25 @@ class _CameraTerms:
         return self.px + s * dx, self.py + s * dy
 
 
+# WheelsOnGround's per-wheel cues, in the order _one_wheel gives them.
+_CUE_FIELDS = ('axis_ratio', 'ratio_sigma', 'bearing', 'cos_elevation', 'delta', 'delta_sigma',
+               'range_m', 'tilt', 'tilt_sigma')
+_RANGE_CUE = _CUE_FIELDS.index('range_m')
+
+
+class _WheelRow(NamedTuple):
+    """One wheel's estimates in plain floats."""
+
+    hit: bool        # the lowest point's ray (and its finite-difference probes) meets the road
+    ahead: bool      # the contact point is in front of the camera
+    # The fused, contact and size estimates, each x, y, var x, cov xy, var y.
+    position: tuple[float, ...]
+    cues: tuple[float, ...]  # _CUE_FIELDS
+    lean_basis: list[tuple[float, float]]  # 3 x 2
+
+
 def _one_wheel(cx: float, cy: float, a: float, b: float, angle: float, boxed: bool,
-               backed: float, cam: _CameraTerms, params: WheelGeometryParams) -> tuple:
+               backed: float, cam: _CameraTerms, params: WheelGeometryParams) -> _WheelRow:
     """One ellipse's estimates (see wheels_on_ground), in plain floats: for the handful of
     wheels of a frame, numpy's per-call overhead is most of the time of a vectorised version."""
     sigma_px = (max(params.box_ellipse_noise_frac * a, params.ellipse_noise_px) if boxed
@@ -361,9 +379,11 @@ def _one_wheel(cx: float, cy: float, a: float, b: float, angle: float, boxed: bo
     for row, sign in zip(r, (1.0, 1.0, -1.0)):
         lean_basis.append(((row[0] * n0 + row[1] * n1 + row[2] * n2) * sign,
                            -(row[0] * m0 + row[1] * m1 + row[2] * m2) * sign))
-    return (hit, ahead, x, y, f00, f01, f11, g0x, g0y, c00, c01, c11, sx, sy,
-            s00, s01, s11, ratio, ratio_sigma, bearing, horiz, 0.5 * (delta_lo + delta_hi),
-            max(0.5 * (delta_hi - delta_lo), 1e-3), range_m, tilt, tilt_sigma, lean_basis)
+    return _WheelRow(hit, ahead,
+                     (x, y, f00, f01, f11, g0x, g0y, c00, c01, c11, sx, sy, s00, s01, s11),
+                     (ratio, ratio_sigma, bearing, horiz, 0.5 * (delta_lo + delta_hi),
+                      max(0.5 * (delta_hi - delta_lo), 1e-3), range_m, tilt, tilt_sigma),
+                     lean_basis)
 
 
 def wheels_on_ground(ellipses: list[Ellipse], camera: CameraModel,
@@ -386,7 +406,7 @@ def wheels_on_ground(ellipses: list[Ellipse], camera: CameraModel,
     if len(backed) != n:
         raise ValueError(f'support has {len(backed)} entries for {n} ellipses')
     cam = _CameraTerms(camera)
-    reason, valid, rows, semi_major, lean_basis = [], [], [], [], []
+    reason, valid, positions, cues, semi_major, lean_basis = [], [], [], [], [], []
     for e, box, sup in zip(ellipses, boxed, backed):
         shape = (e.center_x, e.center_y, e.semi_major, e.semi_minor, e.angle)
         why = ''
@@ -397,32 +417,31 @@ def wheels_on_ground(ellipses: list[Ellipse], camera: CameraModel,
                    f'need minor > 0 and major >= {params.min_semi_major_px} px)')
             shape = shape[:2] + (10.0, 10.0) + shape[4:]
         row = _one_wheel(*shape, box, sup, cam, params)
-        hit, ahead, range_m = row[0], row[1], row[23]
+        range_m = row.cues[_RANGE_CUE]
         if why:
             pass
-        elif not hit:
+        elif not row.hit:
             why = 'lowest point at or above the horizon: no ground intersection'
         elif range_m > params.max_range:
             why = f'wheel at {range_m:.1f} m, beyond max_range {params.max_range} m'
-        elif not ahead:  # the size estimate sits behind the camera only for nonsense ellipses
+        elif not row.ahead:  # the size estimate sits behind the camera only for nonsense ellipses
             why = 'ground point behind the camera'
-        if why:  # no ground point: the position's estimates go (the cues stay, unused)
-            row = row[:2] + (math.nan,) * 15 + row[17:]
         reason.append(why)
         valid.append(not why)
-        rows.append(row[2:26])
+        # An unusable wheel has no ground point: its position estimates go (the cues stay).
+        positions.append((math.nan,) * len(row.position) if why else row.position)
+        cues.append(row.cues)
         semi_major.append(shape[2])
-        lean_basis.append(row[26])
-    cols = np.array(rows, dtype=float).reshape(-1, 24)
-    cov_index = [2, 3, 3, 4]  # xx, xy, xy, yy
-    return WheelsOnGround(valid=np.array(valid, dtype=bool), xy=cols[:, 0:2],
-                          cov=cols[:, cov_index].reshape(-1, 2, 2), contact_xy=cols[:, 5:7],
-                          contact_cov=cols[:, [i + 5 for i in cov_index]].reshape(-1, 2, 2),
-                          size_xy=cols[:, 10:12],
-                          size_cov=cols[:, [i + 10 for i in cov_index]].reshape(-1, 2, 2),
-                          axis_ratio=cols[:, 15], ratio_sigma=cols[:, 16], bearing=cols[:, 17],
-                          cos_elevation=cols[:, 18], delta=cols[:, 19], delta_sigma=cols[:, 20],
-                          semi_major_px=np.array(semi_major, dtype=float), range_m=cols[:, 21],
-                          tilt=cols[:, 22], tilt_sigma=cols[:, 23],
+        lean_basis.append(row.lean_basis)
+    pos = np.array(positions, dtype=float).reshape(-1, 3, 5)  # fused, contact, size
+
+    def covariances(k: int) -> np.ndarray:
+        return pos[:, k, [2, 3, 3, 4]].reshape(-1, 2, 2)
+    cue = dict(zip(_CUE_FIELDS, np.array(cues, dtype=float).reshape(-1, len(_CUE_FIELDS)).T))
+    return WheelsOnGround(valid=np.array(valid, dtype=bool), xy=pos[:, 0, :2],
+                          cov=covariances(0), contact_xy=pos[:, 1, :2],
+                          contact_cov=covariances(1), size_xy=pos[:, 2, :2],
+                          size_cov=covariances(2),
+                          semi_major_px=np.array(semi_major, dtype=float),
                           lean_basis=np.array(lean_basis, dtype=float).reshape(-1, 3, 2),
-                          reason=reason)
+                          reason=reason, **cue)
