@@ -8,7 +8,7 @@ import pytest
 from collision_sim import crossing_collision, straight_scene
 from cyclist_state_ros.core.types import Ellipse
 from cyclist_state_ros.core.tracking import (FilterParams, CyclistTracker, FrameInput,
-                                             LeanTurn, TrackerParams, ego_displacement)
+                                             LeanTurn, TrackerParams, ct_step, ego_displacement)
 
 FILTERS = ('kalman', 'kalman_ct', 'particle')
 
@@ -155,10 +155,10 @@ def test_particle_turn_noise_is_its_own_parameter():
         filt = copy.deepcopy(base)
         filt.params = dataclasses.replace(filt.params, **changes)
         filt.rng = np.random.default_rng(3)
-        before = filt.p[:, 4].copy()
+        before = filt.p[4].copy()
         for _ in range(10):
             filt.predict(0.1)
-        return float(np.std(filt.p[:, 4] - before))
+        return float(np.std(filt.p[4] - before))
 
     quiet = omega_std(particle_turn_accel_sigma=0.01, turn_accel_sigma=2.0)
     lively = omega_std(particle_turn_accel_sigma=0.3, turn_accel_sigma=0.01)
@@ -672,7 +672,7 @@ def test_a_new_particle_cloud_spreads_its_velocities_evenly_over_the_velocity_di
     params = FilterParams(filter='particle', n_particles=20000)
     filt = CoordinatedTurnParticle(_position_measurement((30.0, 2.0), 0.5), params,
                                    np.random.default_rng(0))
-    speed, heading = filt.p[:, 3], filt.p[:, 2]
+    speed, heading = filt.p[3], filt.p[2]
     radius = params.max_speed / 2
     assert speed.max() <= radius
     assert np.mean(speed < radius / 2) == pytest.approx(0.25, abs=0.015)
@@ -684,22 +684,29 @@ def test_a_new_particle_cloud_spreads_its_velocities_evenly_over_the_velocity_di
 def test_a_far_oncoming_riders_speed_is_not_dragged_toward_zero():
     """Canonical multi_100's third rider, 45-55 m ahead and riding toward the car at 4.34 m/s:
     its range is known to a few metres, its position across the line of sight to centimetres.
-    With uniform speeds the particles that won were the slow ones (1.3 m/s after 12 updates)."""
+    With uniform speeds the particles that won were the slow ones (1.3 m/s after 12 updates).
+    One cloud's answer depends on its draws (2.4-4.8 m/s over filter seeds): judged over eight."""
     from cyclist_state_ros.data import collision_eval_data as data
     jobs = data.synthetic_jobs(5, 100, 'canonical', 60, 10.0, 2048, 1024, 1.0, 0.3,
                                data.noise_rng(100))
     seq = next(job for job in jobs if job.name == 'multi_100')()
-    tracker = CyclistTracker(TrackerParams(filter=FilterParams(filter='particle')))
-    speeds = []
-    for f in seq.frames:
-        step = tracker.step(f.time, f.frame, seq.camera, f.ego_speed, f.ego_yaw_rate)
-        if 1.95 < f.time < 2.45:
-            states = [tracker.state_of(t) for t in step.tracks]
-            oncoming = [s for s in states if math.cos(s.heading) < -0.95 and s.x > 38.0]
-            assert len(oncoming) == 1
-            speeds.append(oncoming[0].speed)
-    assert len(speeds) == 5
-    assert 2.8 < np.median(speeds) < 4.34 + 0.5
+    medians = []
+    for seed in range(8):
+        tracker = CyclistTracker(TrackerParams(filter=FilterParams(filter='particle', seed=seed)))
+        speeds = []
+        for f in seq.frames:
+            if f.time > 2.45:
+                break
+            step = tracker.step(f.time, f.frame, seq.camera, f.ego_speed, f.ego_yaw_rate)
+            if f.time > 1.95:
+                states = [tracker.state_of(t) for t in step.tracks]
+                oncoming = [s for s in states if math.cos(s.heading) < -0.95 and s.x > 38.0]
+                assert len(oncoming) == 1
+                speeds.append(oncoming[0].speed)
+        assert len(speeds) == 5
+        medians.append(np.median(speeds))
+    assert min(medians) > 2.0
+    assert 3.0 < np.median(medians) < 4.34 + 0.5
 
 
 def test_roughening_moves_a_fast_particle_across_its_path_no_more_than_a_4_m_s_one():
@@ -711,14 +718,14 @@ def test_roughening_moves_a_fast_particle_across_its_path_no_more_than_a_4_m_s_o
     filt = CoordinatedTurnParticle(_position_measurement((20.0, 0.0), 0.1), params,
                                    np.random.default_rng(1))
     n = params.n_particles
-    filt.p[:, :2] = (20.0, 0.0)
-    filt.p[:, 2] = 0.0
-    filt.p[:, 3] = np.where(np.arange(n) % 3 == 0, 8.0, np.where(np.arange(n) % 3 == 1, 4.0, 2.0))
+    filt.p[:2] = ((20.0,), (0.0,))
+    filt.p[2] = 0.0
+    filt.p[3] = np.where(np.arange(n) % 3 == 0, 8.0, np.where(np.arange(n) % 3 == 1, 4.0, 2.0))
     filt.w = np.where(np.arange(n) % 5 < 2, 1.0, 1e-12)  # effective size 40 %: it resamples
     filt.w /= filt.w.sum()
     filt.update(_position_measurement((20.0, 0.0), 10.0))
     assert np.allclose(filt.w, 1.0 / n)
-    jitter = {s: float(np.std(filt.p[np.abs(filt.p[:, 3] - s) < 0.5, 2])) for s in (2.0, 4.0, 8.0)}
+    jitter = {s: float(np.std(filt.p[2, np.abs(filt.p[3] - s) < 0.5])) for s in (2.0, 4.0, 8.0)}
     assert jitter[2.0] == pytest.approx(0.04, rel=0.1)
     assert jitter[4.0] == pytest.approx(0.04, rel=0.1)
     assert jitter[8.0] == pytest.approx(0.02, rel=0.1)
@@ -752,3 +759,26 @@ def test_speed_and_heading_slopes_are_least_squares_fits_through_the_wrap():
     short.speed_history.extend([(0.0, 1.0), (0.05, 1.1), (0.1, 1.2), (0.15, 1.3)])
     assert short.acceleration(min_span_s=0.3) == (0.0, math.inf)
     assert short.turn_rate() == (0.0, math.inf)
+
+
+def test_coordinated_turn_step_lands_on_the_turning_circle_and_on_the_straight_line():
+    """A turn rate w at speed v circles about the centre v / w to the left of the heading; the
+    chord form must land on that circle at the angle turned, and reduce to the straight line
+    (to well within float precision) as w goes to zero, without the old form's cancellation."""
+    heading = np.array([0.3, -2.0, 3.0])
+    speed = np.array([4.0, 1.5, 7.0])
+    omega = np.array([0.5, -1.2, 0.05])
+    dt = 0.7
+    dx, dy, new_heading = ct_step(heading, speed, omega, dt)
+    radius = speed / omega
+    centre = radius * np.stack([-np.sin(heading), np.cos(heading)])
+    end = centre + radius * np.stack([np.sin(new_heading), -np.cos(new_heading)])
+    assert np.allclose(dx, end[0], rtol=0, atol=1e-12)
+    assert np.allclose(dy, end[1], rtol=0, atol=1e-12)
+    assert np.allclose(new_heading, heading + omega * dt, rtol=0, atol=0)
+    for w in (0.0, 1e-9, -1e-7):
+        sx, sy, sh = ct_step(0.3, 4.0, w, 0.5)
+        mid = 0.3 + 0.25 * w
+        assert math.hypot(sx - 2.0 * math.cos(mid), sy - 2.0 * math.sin(mid)) < 1e-14
+        assert sh == 0.3 + w * 0.5
+

@@ -19,7 +19,7 @@ import numpy as np
 
 from cyclist_state_ros.core.ego import EgoVehicle
 from cyclist_state_ros.core.tracking import (ConstantVelocityKalman, LeanTurn, MotionSamples,
-                                             Track, ct_propagate)
+                                             Track, ct_step)
 from cyclist_state_ros.core.types import (CollisionWarning, LEVEL_CAUTION, LEVEL_CRITICAL,
                                           LEVEL_NONE, LEVEL_WARNING)
 
@@ -122,9 +122,7 @@ class CollisionParams:
 
 def ego_poses(speed: float, yaw_rate: float, times: np.ndarray) -> np.ndarray:
     """(T, 3) ego x, y, yaw at times, in the current base_link (constant speed and yaw rate)."""
-    xy, yaw = ct_propagate(np.zeros((len(times), 2)), np.zeros(len(times)),
-                           np.full(len(times), speed), np.full(len(times), yaw_rate), times)
-    return np.column_stack([xy, yaw])
+    return np.column_stack(ct_step(0.0, speed, yaw_rate, np.asarray(times, dtype=float)))
 
 
 @lru_cache(maxsize=4)

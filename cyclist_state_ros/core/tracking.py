@@ -134,17 +134,18 @@ def _rot(angle: float) -> np.ndarray:
     return np.array([[c, -s], [s, c]])
 
 
-def ct_propagate(xy: np.ndarray, heading: np.ndarray, speed: np.ndarray, omega: np.ndarray,
-                 dt: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
-    """Coordinated turn: positions (n, 2) and headings (n,) after dt (scalar or broadcastable)."""
-    new_heading = heading + omega * dt
-    small = np.abs(omega) < 1e-4
-    w = np.where(small, 1.0, omega)
-    dx = np.where(small, speed * dt * np.cos(heading + 0.5 * omega * dt),
-                  speed / w * (np.sin(new_heading) - np.sin(heading)))
-    dy = np.where(small, speed * dt * np.sin(heading + 0.5 * omega * dt),
-                  speed / w * (np.cos(heading) - np.cos(new_heading)))
-    return np.stack([xy[..., 0] + dx, xy[..., 1] + dy], axis=-1), new_heading
+def ct_step(heading: np.ndarray | float, speed: np.ndarray | float, omega: np.ndarray | float,
+            dt: np.ndarray | float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Coordinated turn over dt: displacement (dx, dy) and new heading (arrays broadcast).
+
+    The chord of the arc points along the mid-step heading and is speed * dt * sin(h) / h long
+    for half the turn h: one formula for straight and turning motion, without the cancellation
+    of speed / omega * (sin(end) - sin(start)) at small turn rates.
+    """
+    half = 0.5 * omega * dt
+    mid = heading + half
+    chord = speed * dt * np.sinc(half / np.pi)  # np.sinc(x) = sin(pi x) / (pi x), 1 at 0
+    return chord * np.cos(mid), chord * np.sin(mid), heading + omega * dt
 
 
 @dataclass
@@ -274,10 +275,12 @@ def _white_acceleration_q(dt: float, accel_sigma: float) -> np.ndarray:
     return qm
 
 
-def mahalanobis_2x2(y: np.ndarray, s: np.ndarray) -> tuple[float, float]:
-    """(y^T s^-1 y, det s) of a 2-vector and a 2x2 matrix, written out (numpy's solve and det
-    cost more than the arithmetic on such sizes); (inf, 0) when s is singular."""
-    (y0, y1), ((a, b), (c, d)) = y.tolist(), s.tolist()
+def mahalanobis_2x2(y0: np.ndarray | float, y1: np.ndarray | float, s: np.ndarray
+                    ) -> tuple[np.ndarray | float, float]:
+    """(y^T s^-1 y, det s) of offsets y = (y0, y1) (floats, or arrays of many) and a 2x2 matrix,
+    written out (numpy's solve and det cost more than the arithmetic on such sizes); (inf, 0)
+    when s is singular."""
+    (a, b), (c, d) = s.tolist()
     det = a * d - b * c
     if det == 0.0:
         return math.inf, 0.0
@@ -293,7 +296,7 @@ def innovation_likelihood(kf: KalmanFilter) -> float:
         y0, det = float(y[0]), float(s[0, 0])
         d2 = y0 * y0 / det if det > 0 else 0.0
     elif len(y) == 2:
-        d2, det = mahalanobis_2x2(y.reshape(2), s)
+        d2, det = mahalanobis_2x2(*y.reshape(2).tolist(), s)
     else:
         return kf.likelihood
     if not det > 0:
@@ -493,8 +496,8 @@ def _psd_sqrt(p: np.ndarray) -> np.ndarray:
 
 
 def _ct_fx(x: np.ndarray, dt: float) -> np.ndarray:
-    xy, h = ct_propagate(x[None, :2], x[2:3], x[3:4], x[4:5], dt)
-    return np.array([xy[0, 0], xy[0, 1], h[0], x[3], x[4]])
+    dx, dy, heading = ct_step(x[2], x[3], x[4], dt)
+    return np.array([x[0] + dx, x[1] + dy, heading, x[3], x[4]])
 
 
 def _ct_residual_x(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -679,8 +682,9 @@ class CoordinatedTurnParticle:
         self.params = params
         self.rng = rng
         n = params.n_particles
-        p = np.empty((n, 5))
-        p[:, :2] = gaussian_samples(meas.xy, meas.cov, n, rng)
+        # Rows x, y, heading, speed, turn rate: each a contiguous array of the n particles.
+        p = np.empty((5, n))
+        p[:2] = gaussian_samples(meas.xy, meas.cov, n, rng).T
         if math.isfinite(meas.heading):
             h = meas.heading + rng.normal(0.0, max(meas.heading_sigma, 0.05), n)
             if meas.heading_mod_pi:
@@ -693,14 +697,14 @@ class CoordinatedTurnParticle:
         # right heading of particles before motion shows it.
         spread = rng.random(n) < 0.5
         h = np.where(spread, rng.uniform(-np.pi, np.pi, n), h)
-        p[:, 2] = wrap_angle(h)
+        p[2] = wrap_angle(h)
         # Speeds with density proportional to speed: the velocities are then uniform over the
         # disc of radius max_speed / 2. Uniform speeds put as many particles below 1 m/s as
         # between 5 and 6; where only the position across the line of sight is sharp (a far
         # rider) the slow ones, whose position a heading error moves least, won, and a far
         # oncoming rider's speed came out a third of the truth (canonical multi_100).
-        p[:, 3] = params.max_speed / 2 * np.sqrt(rng.random(n))
-        p[:, 4] = rng.normal(0.0, 0.1, n)
+        p[3] = params.max_speed / 2 * np.sqrt(rng.random(n))
+        p[4] = rng.normal(0.0, 0.1, n)
         self.p = p
         self.w = np.full(n, 1.0 / n)
         self.manoeuvring = (rng.random(n) < 0.5 if params.manoeuvre_accel_sigma > 0
@@ -708,7 +712,7 @@ class CoordinatedTurnParticle:
         self._cache: tuple[np.ndarray, np.ndarray] | None = None
 
     def predict(self, dt: float) -> None:
-        n = len(self.p)
+        n = self.p.shape[1]
         rng = self.rng
         sd = math.sqrt(max(dt, 1e-6))
         prm = self.params
@@ -721,27 +725,29 @@ class CoordinatedTurnParticle:
         speed_noise = rng.standard_normal(n) * (accel_sigma * sd)
         omega_noise = rng.normal(0.0, self.params.particle_turn_accel_sigma * sd, n)
         # Integrate the noise over the step (half at the start) so positions spread like CV's.
-        speed = np.maximum(self.p[:, 3] + 0.5 * speed_noise, 0.0)
-        omega = self.p[:, 4] + 0.5 * omega_noise
-        xy, h = ct_propagate(self.p[:, :2], self.p[:, 2], speed, omega, dt)
-        self.p[:, :2] = xy
-        self.p[:, 2] = wrap_angle(h)
-        self.p[:, 3] = np.clip(speed + 0.5 * speed_noise, 0.0, self.params.max_speed)
-        self.p[:, 4] = np.clip(omega + 0.5 * omega_noise, -1.5, 1.5)
+        p = self.p
+        speed = np.maximum(p[3] + 0.5 * speed_noise, 0.0)
+        omega = p[4] + 0.5 * omega_noise
+        dx, dy, h = ct_step(p[2], speed, omega, dt)
+        p[0] += dx
+        p[1] += dy
+        p[2] = wrap_angle(h)
+        p[3] = np.clip(speed + 0.5 * speed_noise, 0.0, self.params.max_speed)
+        p[4] = np.clip(omega + 0.5 * omega_noise, -1.5, 1.5)
         self._cache = None
 
     def apply_ego_motion(self, dx: float, dy: float, dyaw: float) -> None:
-        self.p[:, :2] = (self.p[:, :2] - (dx, dy)) @ _rot(-dyaw).T
-        self.p[:, 2] = wrap_angle(self.p[:, 2] - dyaw)
+        self.p[:2] = _rot(-dyaw) @ (self.p[:2] - ((dx,), (dy,)))
+        self.p[2] = wrap_angle(self.p[2] - dyaw)
         self._cache = None
 
     def _moments(self) -> tuple[np.ndarray, np.ndarray]:
         if self._cache is None:
-            v = self.p[:, 3:4] * np.stack([np.cos(self.p[:, 2]), np.sin(self.p[:, 2])], axis=1)
-            s = np.hstack([self.p[:, :2], v])
-            mean = self.w @ s
-            d = s - mean
-            self._cache = (mean, (d * self.w[:, None]).T @ d)
+            p = self.p
+            s = np.stack([p[0], p[1], p[3] * np.cos(p[2]), p[3] * np.sin(p[2])])
+            mean = s @ self.w
+            d = s - mean[:, None]
+            self._cache = (mean, (d * self.w) @ d.T)
         return self._cache
 
     def innovation(self, meas: CyclistMeasurement) -> tuple[np.ndarray, np.ndarray]:
@@ -757,23 +763,21 @@ class CoordinatedTurnParticle:
                             math.log(meas.outlier_prob) - 4.5)
 
     def _gaussian_position_loglik(self, meas: CyclistMeasurement) -> np.ndarray:
+        x, y = self.p[0] - meas.xy[0], self.p[1] - meas.xy[1]
         if meas.n_wheels != 1 or meas.single_wheel_cov is None:
-            d = self.p[:, :2] - meas.xy
-            return -0.5 * np.einsum('ni,ij,nj->n', d, np.linalg.inv(meas.cov), d)
+            return -0.5 * mahalanobis_2x2(x, y, meas.cov)[0]
         # A single wheel: each particle predicts where that wheel is from its own heading.
-        u = np.stack([np.cos(self.p[:, 2]), np.sin(self.p[:, 2])], axis=1)
-        info = np.linalg.inv(meas.single_wheel_cov + 0.1 ** 2 * np.eye(2))
+        offset = self.params.half_wheelbase
+        ux, uy = offset * np.cos(self.p[2]), offset * np.sin(self.p[2])
+        cov = meas.single_wheel_cov + 0.1 ** 2 * np.eye(2)
         signs = {WHEEL_FRONT: (1.0,), WHEEL_REAR: (-1.0,)}.get(meas.single_wheel_label,
                                                                (1.0, -1.0))
-        terms = []
-        for sign in signs:
-            d = self.p[:, :2] + sign * self.params.half_wheelbase * u - meas.xy
-            terms.append(-0.5 * np.einsum('ni,ij,nj->n', d, info, d))
-        return np.logaddexp.reduce(np.stack(terms), axis=0)
+        terms = [-0.5 * mahalanobis_2x2(x + sign * ux, y + sign * uy, cov)[0] for sign in signs]
+        return terms[0] if len(terms) == 1 else np.logaddexp(*terms)
 
     def update(self, meas: CyclistMeasurement) -> None:
         loglik = self._position_loglik(meas)
-        h = self.p[:, 2]
+        h = self.p[2]
         # With axis_ratio_heading_update a pair weighs its vector and each wheel's axis ratio
         # as the independent cues they are (the fused heading would count the ratios twice).
         separate = (self.params.axis_ratio_heading_update and math.isfinite(meas.vector_heading)
@@ -792,11 +796,14 @@ class CoordinatedTurnParticle:
                 # particles.
                 loglik += robust_loglik(diff, sigma)
             if separate or not math.isfinite(pair_heading):
+                # sin and cos of h - bearing from h's own, once for every wheel.
+                cos_h, sin_h = np.cos(h), np.sin(h)
                 for b, q, qs, ce in zip(meas.wheel_bearing, meas.wheel_ratio,
                                         meas.wheel_ratio_sigma, meas.wheel_cos_elevation):
-                    pred = ce * np.abs(np.sin(h - b))
+                    cb, sb = math.cos(b), math.sin(b)
+                    pred = ce * np.abs(sin_h * cb - cos_h * sb)
                     # The weave turns the frame about the motion: in ratio units, per particle.
-                    sigma = np.hypot(max(qs, 0.02), ratio_weave * ce * np.abs(np.cos(h - b)))
+                    sigma = np.hypot(max(qs, 0.02), ratio_weave * ce * (cos_h * cb + sin_h * sb))
                     loglik += robust_loglik(pred - q, sigma)
         logw = np.log(np.maximum(self.w, 1e-300)) + loglik
         logw -= logw.max()
@@ -805,7 +812,7 @@ class CoordinatedTurnParticle:
         n = len(self.w)
         if 1.0 / np.sum(self.w ** 2) < n / 2:
             idx = systematic_resample(self.w, self.rng)
-            self.p = self.p[idx]
+            self.p = p = self.p[:, idx]
             self.manoeuvring = self.manoeuvring[idx]
             self.w = np.full(n, 1.0 / n)
             # Roughening keeps the cloud from collapsing onto a few copies. Half these sizes
@@ -814,11 +821,11 @@ class CoordinatedTurnParticle:
             # across its path in proportion to its speed: capped at a 4 m/s particle's, so
             # that where that position is sharp (a far rider) fast particles are not the ones
             # it thins out.
-            self.p[:, :2] += self.rng.normal(0.0, 0.04, (n, 2))
-            cap = np.minimum(1.0, 4.0 / np.maximum(self.p[:, 3], 1e-6))
-            self.p[:, 2] = wrap_angle(self.p[:, 2] + self.rng.normal(0.0, 1.0, n) * 0.04 * cap)
-            self.p[:, 3] = np.maximum(self.p[:, 3] + self.rng.normal(0.0, 0.1, n), 0.0)
-            self.p[:, 4] += self.rng.normal(0.0, 0.02, n)
+            p[:2] += self.rng.normal(0.0, 0.04, (n, 2)).T
+            cap = np.minimum(1.0, 4.0 / np.maximum(p[3], 1e-6))
+            p[2] = wrap_angle(p[2] + self.rng.normal(0.0, 1.0, n) * 0.04 * cap)
+            p[3] = np.maximum(p[3] + self.rng.normal(0.0, 0.1, n), 0.0)
+            p[4] += self.rng.normal(0.0, 0.02, n)
         self._cache = None
 
     def mean_cov(self) -> tuple[np.ndarray, np.ndarray]:
@@ -829,7 +836,7 @@ class CoordinatedTurnParticle:
         mean, _ = self._moments()
         if math.hypot(mean[2], mean[3]) > self.params.min_speed_for_heading:
             return math.atan2(mean[3], mean[2])
-        h = self.p[:, 2]
+        h = self.p[2]
         return math.atan2(float(self.w @ np.sin(h)), float(self.w @ np.cos(h)))
 
     def responsive_heading(self) -> float:
@@ -837,14 +844,13 @@ class CoordinatedTurnParticle:
 
     def mean_motion(self) -> MotionSamples:
         mean, _ = self._moments()
-        omega = float(self.w @ self.p[:, 4])
+        omega = float(self.w @ self.p[4])
         return MotionSamples(mean[None, :2].copy(), np.array([math.atan2(mean[3], mean[2])]),
                              np.array([math.hypot(mean[2], mean[3])]), np.array([omega]))
 
     def samples(self, n: int, rng: np.random.Generator) -> MotionSamples:
-        idx = rng.choice(len(self.p), size=n, p=self.w)
-        s = self.p[idx]
-        return MotionSamples(s[:, :2].copy(), s[:, 2].copy(), s[:, 3].copy(), s[:, 4].copy())
+        s = self.p[:, rng.choice(self.p.shape[1], size=n, p=self.w)]
+        return MotionSamples(s[:2].T.copy(), s[2], s[3], s[4])
 
 
 def make_filter(meas: CyclistMeasurement, params: FilterParams,
@@ -1120,7 +1126,8 @@ class CyclistTracker:
         cost = np.full((len(self.tracks), len(measurements)), np.inf)
         for r, track in enumerate(self.tracks):
             for c, meas in enumerate(measurements):
-                d2, det = mahalanobis_2x2(*track.filter.innovation(meas))
+                y, s = track.filter.innovation(meas)
+                d2, det = mahalanobis_2x2(*y.tolist(), s)
                 if det == 0.0:
                     continue  # singular
                 cost[r, c] = d2 + math.log(max(det, 1e-12))
