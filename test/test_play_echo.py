@@ -99,6 +99,37 @@ def test_play_keeps_original_timing_scaled_by_rate(tmp_path):
     assert 1.3 <= span <= 4.0, span
 
 
+PLAY_UNTIL_SHUTDOWN = """
+import sys
+import rclpy
+from cyclist_state_ros.data.bag import BagReader
+from cyclist_state_ros.nodes.bag_player import BagPlayer, PlayOptions
+rclpy.init()
+player = BagPlayer(BagReader(sys.argv[1]), PlayOptions(rate=100.0))
+calls = []
+def should_stop():
+    calls.append(1)
+    if len(calls) == 3:
+        rclpy.shutdown()  # what rclpy's SIGINT handler does, here between check and publish
+    return False
+player.play(should_stop=should_stop)
+print('published', player.published)
+"""
+
+
+def test_play_stops_quietly_when_ctrl_c_shuts_the_context_down_mid_publish(tmp_path):
+    """Ctrl-C's context shutdown can land between the player's stop check and its publish
+    (seen once in CI: `cyclist-state run` died with RCLError 'publisher's context is invalid'
+    instead of stopping with 130). The failed publish must end the play, not the process."""
+    bag = tmp_path / 'shutdown_bag'
+    write_warning_bag(bag)  # 20 messages
+    done = subprocess.run([sys.executable, '-c', PLAY_UNTIL_SHUTDOWN, str(bag)],
+                          capture_output=True, text=True, timeout=60, env=os.environ.copy())
+    assert done.returncode == 0, done.stderr
+    published = int(done.stdout.split()[-1])
+    assert 0 <= published < 20
+
+
 def test_play_rejects_bad_input(tmp_path):
     missing = subprocess.run(CLI + ['play', str(tmp_path / 'nope')], capture_output=True,
                              text=True, timeout=60)

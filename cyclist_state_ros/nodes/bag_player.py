@@ -100,7 +100,14 @@ class BagPlayer(Node):
                 time.sleep(min(delay, 0.05))
             if should_stop():
                 return
-            self.publishers_by_topic[msg.topic].publish(msg.data)
+            try:
+                self.publishers_by_topic[msg.topic].publish(msg.data)
+            except Exception:
+                # rclpy's Ctrl-C handler can shut the context down between should_stop() and
+                # the publish, which then fails: that is the stop, not an error.
+                if self.context.ok():
+                    raise
+                return
             self.published += 1
             if on_progress is not None:
                 on_progress(msg.log_time_ns)
