@@ -709,6 +709,15 @@ def test_a_far_oncoming_riders_speed_is_not_dragged_toward_zero():
     assert 3.0 < np.median(medians) < 4.34 + 0.5
 
 
+def test_a_singular_position_covariance_is_an_error_not_nan_particle_weights():
+    from cyclist_state_ros.core.tracking import CoordinatedTurnParticle
+    filt = CoordinatedTurnParticle(_position_measurement((20.0, 0.0), 0.1),
+                                   FilterParams(filter='particle'), np.random.default_rng(0))
+    with pytest.raises(np.linalg.LinAlgError, match='singular position covariance'):
+        filt.update(_position_measurement((20.0, 0.0), 0.0))
+    assert np.all(np.isfinite(filt.w))
+
+
 def test_roughening_moves_a_fast_particle_across_its_path_no_more_than_a_4_m_s_one():
     """The heading's jitter at resampling is 0.04 rad up to 4 m/s and shrinks above it, so its
     push across the path (speed x jitter) is capped: where that position is sharp a fast

@@ -762,17 +762,25 @@ class CoordinatedTurnParticle:
         return np.logaddexp(math.log1p(-meas.outlier_prob) + gaussian,
                             math.log(meas.outlier_prob) - 4.5)
 
+    @staticmethod
+    def _squared_distances(x: np.ndarray, y: np.ndarray, cov: np.ndarray) -> np.ndarray:
+        d2, det = mahalanobis_2x2(x, y, cov)
+        if det == 0.0:  # an error, as np.linalg.inv's was: not a cloud of NaN weights
+            raise np.linalg.LinAlgError(f'singular position covariance {cov.tolist()}')
+        return d2
+
     def _gaussian_position_loglik(self, meas: CyclistMeasurement) -> np.ndarray:
         x, y = self.p[0] - meas.xy[0], self.p[1] - meas.xy[1]
         if meas.n_wheels != 1 or meas.single_wheel_cov is None:
-            return -0.5 * mahalanobis_2x2(x, y, meas.cov)[0]
+            return -0.5 * self._squared_distances(x, y, meas.cov)
         # A single wheel: each particle predicts where that wheel is from its own heading.
         offset = self.params.half_wheelbase
         ux, uy = offset * np.cos(self.p[2]), offset * np.sin(self.p[2])
         cov = meas.single_wheel_cov + 0.1 ** 2 * np.eye(2)
         signs = {WHEEL_FRONT: (1.0,), WHEEL_REAR: (-1.0,)}.get(meas.single_wheel_label,
                                                                (1.0, -1.0))
-        terms = [-0.5 * mahalanobis_2x2(x + sign * ux, y + sign * uy, cov)[0] for sign in signs]
+        terms = [-0.5 * self._squared_distances(x + sign * ux, y + sign * uy, cov)
+                 for sign in signs]
         return terms[0] if len(terms) == 1 else np.logaddexp(*terms)
 
     def update(self, meas: CyclistMeasurement) -> None:
