@@ -317,13 +317,17 @@ def test_junction_table_matches_counting_runs_around_the_ring():
 
 
 def test_support_maps_are_edges_of_neighbouring_bins_dilated():
-    from cyclist_state_ros.core.ellipse_fit import _N_BINS, _edges
+    """Bit k of a pixel's word: an edge of bin k-1..k+1 within 1 px; the box family's wider
+    maps dilate the words as cv2 dilates each bit's map (nothing leaks past the border)."""
+    from cyclist_state_ros.core.ellipse_fit import _N_BINS, _dilate_bits, _edges
     w = wheel(11, size=60, axis_ratio=0.5, blur_px=0, occluder=True)
     e = _edges(to_gray(w.image), EllipseFitParams())
-    kernel = np.ones((3, 3), np.uint8)
-    for k in (0, 5, _N_BINS - 1):
+    wide = _dilate_bits(e.support_maps, 3)
+    for k in range(_N_BINS):
         near = np.isin(e.orient_bin, [(k - 1) % _N_BINS, k, (k + 1) % _N_BINS]) & (e.edges > 0)
-        assert np.array_equal(e.support_maps[k], cv2.dilate(near.astype(np.uint8), kernel) > 0)
+        bit = cv2.dilate(near.astype(np.uint8), np.ones((3, 3), np.uint8))
+        assert np.array_equal((e.support_maps >> k) & 1, bit)
+        assert np.array_equal((wide >> k) & 1, cv2.dilate(bit, np.ones((7, 7), np.uint8)))
 
 
 def test_turned_frame_keeps_the_sides_of_an_upright_thin_ellipse_whole():
@@ -569,17 +573,26 @@ def test_thin_rim_grows_to_the_tyre_outline_not_a_scaled_copy(rim_ratio, monkeyp
     assert scaled is None or ellipse_overlap(scaled.ellipse, tyre) < 0.6
 
 
-@pytest.mark.parametrize('a, b', [(40.0, 2.0), (40.0, 5.0), (30.0, 25.0)])
+@pytest.mark.parametrize('a, b', [(40.0, 2.0), (40.0, 5.0), (30.0, 25.0), (110.0, 1.1)])
 def test_foot_points_are_the_nearest_points_of_the_ellipse(a, b):
     """The outline fit's distances: inside a thin ellipse the nearest point is on the near
-    side, not the tip (Newton alone slides there); checked against a dense search."""
+    side, not the tip (Newton alone slides there); checked against a dense search. Points
+    inside near a thin ellipse's tips are where too few Newton steps left the foot point short
+    (0.43 px too far for one of these 3,000 points, with the 9 samples and 5 steps of before)."""
     from cyclist_state_ros.core.ellipse_fit import _foot_points
     rng = np.random.default_rng(4)
-    x, y = rng.uniform(-1.3 * a, 1.3 * a, 400), rng.uniform(-1.5 * b - 3, 1.5 * b + 3, 400)
+    x, y = rng.uniform(-1.3 * a, 1.3 * a, 3000), rng.uniform(-1.5 * b - 3, 1.5 * b + 3, 3000)
     qx, qy, nx, ny = _foot_points(x, y, a, b)
-    phi = np.linspace(0.0, 2 * np.pi, 40_001)
-    dense = np.min(np.hypot(x[:, None] - a * np.cos(phi), y[:, None] - b * np.sin(phi)), axis=1)
-    assert np.allclose(np.hypot(x - qx, y - qy), dense, atol=2e-3)
+    # Dense search: the nearest of 40,000 samples, then 401 about it (a long ellipse's samples
+    # are up to 0.017 px apart).
+    step = 2 * np.pi / 40_000
+    phi = np.arange(40_000) * step
+    best = np.concatenate([np.argmin(np.hypot(x[i:i + 250, None] - a * np.cos(phi),
+                                              y[i:i + 250, None] - b * np.sin(phi)), axis=1)
+                           for i in range(0, len(x), 250)])
+    near = phi[best, None] + np.linspace(-step, step, 401)
+    dense = np.min(np.hypot(x[:, None] - a * np.cos(near), y[:, None] - b * np.sin(near)), axis=1)
+    assert np.allclose(np.hypot(x - qx, y - qy), dense, atol=1e-4)
     assert np.allclose((qx / a) ** 2 + (qy / b) ** 2, 1.0, atol=1e-6)
     inside = (x / a) ** 2 + (y / b) ** 2 < 1.0
     assert np.all((nx * (x - qx) + ny * (y - qy) < 0) == inside)  # signed: negative inside

@@ -74,6 +74,8 @@ from cyclist_state_ros.core.types import Ellipse, WheelDetection, WheelEllipse
 
 ENCODINGS = ('mono8', 'bgr8', 'rgb8')
 _N_BINS = 16                      # gradient-direction bins (over 2 pi) for validation
+_NEIGHBOUR_BINS = np.array([(1 << k) | (1 << (k + 1) % _N_BINS) | (1 << (k - 1) % _N_BINS)
+                            for k in range(_N_BINS)], np.uint16)  # bits of bins k-1..k+1
 _MIN_HIGH_THRESHOLD = 24.0        # Canny high threshold floor (Sobel units): no edges from noise
 _STRAIGHTNESS_MIN = 0.04          # convexity |offset| / box area below this: a straight segment
 # Box mode ranking: support x IoU of the ellipse's bounds with the box. Detector boxes are
@@ -173,7 +175,10 @@ OUTLINE_TIP_REACH = 0.3
 OUTLINE_MIN_ALIGNMENT = 0.7
 OUTLINE_MIN_PIXELS = 12
 OUTLINE_ITERATIONS = 12
-FOOT_GRID = 9  # parameter samples per quadrant that start each foot point's Newton steps
+FOOT_GRID = 33  # parameter samples per quadrant that start each foot point's Newton steps
+FOOT_NEWTON_STEPS = 3
+_FOOT_COS = np.cos(np.linspace(0.0, math.pi / 2, FOOT_GRID))
+_FOOT_SIN = np.sin(np.linspace(0.0, math.pi / 2, FOOT_GRID))
 OUTLINE_MAX_REFITS = 8  # overshooting thin candidates refitted per stage (_outlines_within_box)
 
 
@@ -316,7 +321,7 @@ class _Edges:
     dy: np.ndarray
     magnitude: np.ndarray      # float32 gradient magnitude
     orient_bin: np.ndarray     # int8 gradient direction bin (over 2 pi) at every pixel
-    support_maps: np.ndarray   # (N_BINS, H, W) bool: an edge of bin k-1..k+1 within 1 px
+    support_maps: np.ndarray   # (H, W) uint16, bit k: an edge of bin k-1..k+1 within 1 px
     smooth: np.ndarray         # the blurred gray image the derivatives come from
     pixels: tuple[np.ndarray, np.ndarray] | None = None   # _edge_pixels, computed once
 
@@ -340,21 +345,26 @@ def _edges(gray: np.ndarray, params: EllipseFitParams) -> _Edges:
 
 
 def _support_maps(edges: np.ndarray, orient_bin: np.ndarray) -> np.ndarray:
-    """(N_BINS, H, W) bool: per direction bin k, an edge pixel of bin k-1..k+1 within 1 px."""
-    one_hot = ((orient_bin[None] == np.arange(_N_BINS, dtype=np.int8)[:, None, None])
-               & (edges[None] > 0))
-    return _dilate_maps(one_hot | np.roll(one_hot, 1, axis=0) | np.roll(one_hot, -1, axis=0), 1)
+    """(H, W) uint16, bit k: an edge pixel of direction bin k-1..k+1 within 1 px. One word per
+    pixel, not N_BINS boolean maps: a perimeter sample is looked up with one gather."""
+    return _dilate_bits(np.where(edges > 0, _NEIGHBOUR_BINS[orient_bin], 0).astype(np.uint16), 1)
 
 
-def _dilate_maps(maps: np.ndarray, radius: int) -> np.ndarray:
-    """(n, H, W) bool maps each dilated by `radius` px (square neighbourhood), all in one call:
-    stacked with `radius` zero rows between them so none leaks into the next."""
-    n, h, w = maps.shape
-    stacked = np.zeros((n, h + radius, w), np.uint8)
-    stacked[:, :h] = maps
-    kernel = np.ones((2 * radius + 1, 2 * radius + 1), np.uint8)
-    dilated = cv2.dilate(stacked.reshape(n * (h + radius), w), kernel)
-    return dilated.reshape(n, h + radius, w)[:, :h] > 0
+def _dilate_bits(bits: np.ndarray, radius: int) -> np.ndarray:
+    """Bitwise OR of each pixel's (2 radius + 1)^2 square neighbourhood (nothing beyond the
+    border), in two separable passes."""
+    h, w = bits.shape
+    padded = np.zeros((h, w + 2 * radius), bits.dtype)
+    padded[:, radius:radius + w] = bits
+    rows = padded[:, :w].copy()
+    for shift in range(1, 2 * radius + 1):
+        rows |= padded[:, shift:shift + w]
+    padded = np.zeros((h + 2 * radius, w), bits.dtype)
+    padded[radius:radius + h] = rows
+    out = padded[:h].copy()
+    for shift in range(1, 2 * radius + 1):
+        out |= padded[shift:shift + h]
+    return out
 
 
 @dataclass
@@ -757,9 +767,10 @@ def _backed(px: np.ndarray, py: np.ndarray, normal_angle: np.ndarray, maps: np.n
             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """At points (px, py) with outward normals at normal_angle (rad, image frame): (inside the
     image, backed by an edge whose gradient follows the outward normal, ... the inward one),
-    from support maps (N_BINS, H, W). Consistent gradient: one polarity all round (object
-    darker or brighter than its surroundings), so the edge direction follows one of the two."""
-    h, w = maps.shape[1:]
+    from support maps (H, W; bit k for direction bin k). Consistent gradient: one polarity all
+    round (object darker or brighter than its surroundings), so the edge direction follows one
+    of the two."""
+    h, w = maps.shape
     xi = np.rint(px).astype(np.int64)
     yi = np.rint(py).astype(np.int64)
     visible = (xi >= 0) & (xi < w) & (yi >= 0) & (yi < h)
@@ -767,9 +778,9 @@ def _backed(px: np.ndarray, py: np.ndarray, normal_angle: np.ndarray, maps: np.n
                   .astype(np.int64) % _N_BINS)
     hit_out = np.zeros_like(visible)
     hit_in = np.zeros_like(visible)
-    yv, xv, bv = yi[visible], xi[visible], normal_bin[visible]
-    hit_out[visible] = maps[bv, yv, xv]
-    hit_in[visible] = maps[(bv + _N_BINS // 2) % _N_BINS, yv, xv]
+    word, bv = maps[yi[visible], xi[visible]].astype(np.int64), normal_bin[visible]
+    hit_out[visible] = (word >> bv) & 1
+    hit_in[visible] = (word >> ((bv + _N_BINS // 2) % _N_BINS)) & 1
     return visible, hit_out, hit_in
 
 
@@ -1059,7 +1070,7 @@ def _with_box_family(scored: _Scored, e: _Edges, box: np.ndarray, min_minor: flo
     if not len(family):
         return scored
     # e's maps (edges within 1 px) dilated on to the first tolerance.
-    wide = _dilate_maps(e.support_maps, int(round(BOX_FAMILY_TOLS[0])) - 1)
+    wide = _dilate_bits(e.support_maps, int(round(BOX_FAMILY_TOLS[0])) - 1)
     loose, _ = _support(family, e, n_samples=64, maps=wide)
     family = family[np.argsort(-loose, kind='stable')[:BOX_FAMILY_KEEP]]
     support, visible = _support(family, e, n_samples=64)
@@ -1145,20 +1156,30 @@ def _foot_points(x: np.ndarray, y: np.ndarray, a: float, b: float
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Nearest points (qx, qy) on the centred, axis-aligned ellipse (a, b) to points (x, y) and
     the unit outward normals there. In the first quadrant (signs restored after): the nearest
-    of FOOT_GRID parameter samples, then Newton on the foot point's condition; the grid keeps a
-    point inside a thin ellipse on its near side, where Newton alone can slide to the tip."""
+    of FOOT_GRID parameter samples, then FOOT_NEWTON_STEPS Newton steps on the foot point's
+    condition. The grid keeps a point inside a thin ellipse on its near side, where Newton
+    alone can slide to the tip; it is fine enough that three steps converge (from 9 samples
+    five did not near a thin ellipse's tips: distances up to 0.8 px long). The parameter is
+    carried as its cosine and sine, each step d applied as the rotation by atan(d): the same
+    root, without a sine and cosine per step."""
     sx, sy = np.where(x < 0, -1.0, 1.0), np.where(y < 0, -1.0, 1.0)
     ax_, ay_ = np.abs(x), np.abs(y)
-    grid = np.linspace(0.0, math.pi / 2, FOOT_GRID)
-    d2 = (ax_[:, None] - a * np.cos(grid)) ** 2 + (ay_[:, None] - b * np.sin(grid)) ** 2
-    phi = grid[np.argmin(d2, axis=1)]
+    # Squared distance to each sample, less ax^2 + ay^2 (the same for all samples of a point).
+    d2 = (np.stack((ax_, ay_), axis=1) @ np.stack((-2.0 * a * _FOOT_COS, -2.0 * b * _FOOT_SIN))
+          + (a * a * _FOOT_COS ** 2 + b * b * _FOOT_SIN ** 2))
+    nearest = np.argmin(d2, axis=1)
+    c, s = _FOOT_COS[nearest], _FOOT_SIN[nearest]
     k = a * a - b * b
-    for _ in range(5):
-        s, c = np.sin(phi), np.cos(phi)
-        f = k * s * c - a * ax_ * s + b * ay_ * c
-        fp = k * (c * c - s * s) - a * ax_ * c - b * ay_ * s
-        phi = np.clip(phi - f / np.where(np.abs(fp) < 1e-9, -1e-9, fp), 0.0, math.pi / 2)
-    c, s = np.cos(phi), np.sin(phi)
+    aax, bay = a * ax_, b * ay_
+    for _ in range(FOOT_NEWTON_STEPS):
+        f = s * (k * c - aax) + bay * c
+        fp = k * (c * c - s * s) - aax * c - bay * s
+        d = f / np.where(np.abs(fp) < 1e-9, -1e-9, fp)
+        root = np.sqrt(1.0 + d * d)
+        c, s = (c + d * s) / root, (s - d * c) / root
+        if c.min() < 0.0 or s.min() < 0.0:  # past an axis: the point on that axis
+            c, s = np.where(s < 0.0, 1.0, np.maximum(c, 0.0)), np.where(c < 0.0, 1.0,
+                                                                       np.maximum(s, 0.0))
     nx, ny = sx * b * c, sy * a * s
     norm = np.hypot(nx, ny) + 1e-12
     return sx * a * c, sy * b * s, nx / norm, ny / norm
@@ -1166,45 +1187,60 @@ def _foot_points(x: np.ndarray, y: np.ndarray, a: float, b: float
 
 @dataclass
 class _OutlineTerms:
-    """Residuals of edge pixels against a tyre outline and their Jacobian rows."""
+    """Residuals of edge pixels against a tyre outline; Jacobian rows on request (the fit uses
+    those of the pixels it keeps, a few of all near the band)."""
 
     side: np.ndarray      # signed distance to the outline, outward + (px)
-    side_jac: np.ndarray  # (N, 6)
     alignment: np.ndarray    # unit gradient . the outline's outward normal there
     side_agrees: np.ndarray  # alignment, signed by the polarity, >= OUTLINE_MIN_ALIGNMENT
-    tip: np.ndarray       # along-axis distance beyond the outline's end, |u| - (a_c + t) (px)
-    tip_jac: np.ndarray   # (N, 6)
+    tip: np.ndarray       # along-axis distance beyond the outline's end, |u| - (a_c + cap) (px)
     at_tip: np.ndarray    # near an end, across the band, gradient along the axis
+    p: np.ndarray         # the outline (cx, cy, a_c, b_c, angle, t)
+    u: np.ndarray         # pixel positions in the outline's frame
+    v: np.ndarray
+    foot: tuple[np.ndarray, ...]  # (qx, qy, nlx, nly): foot points and normals, outline frame
+    cap: np.ndarray       # the round end's reach beyond a_c at each pixel's v
+
+    def side_jacobian(self, rows: np.ndarray) -> np.ndarray:
+        """(len(rows), 6) derivatives of `side` by p."""
+        ac, bc, th = self.p[2], self.p[3], self.p[4]
+        c, s = math.cos(th), math.sin(th)
+        qx, qy, nlx, nly = (q[rows] for q in self.foot)
+        return np.stack([-(c * nlx - s * nly), -(s * nlx + c * nly), -nlx * qx / ac,
+                         -nly * qy / bc, nlx * qy - nly * qx, np.full(len(qx), -1.0)], axis=1)
+
+    def tip_jacobian(self, rows: np.ndarray) -> np.ndarray:
+        """(len(rows), 6) derivatives of `tip` by p."""
+        th, t = self.p[4], self.p[5]
+        c, s = math.cos(th), math.sin(th)
+        u, v, cap = self.u[rows], self.v[rows], self.cap[rows]
+        su = np.where(u < 0, -1.0, 1.0)
+        return np.stack([-su * c + v * s / cap, -su * s - v * c / cap, np.full(len(u), -1.0),
+                         np.zeros(len(u)), su * v - u * v / cap, -t / cap], axis=1)
 
 
 def _outline_terms(p: np.ndarray, pts: np.ndarray, unit: np.ndarray, polarity: float
                    ) -> _OutlineTerms:
     """For a tyre outline p = (cx, cy, a_c, b_c, angle, t), the boundary of the tube-centre
     ellipse (a_c, b_c) grown by t: each edge pixel's signed distance to it, and for pixels at
-    its ends (gradient along the axis) the along-axis distance to its tip, with Jacobians."""
+    its ends (gradient along the axis) the along-axis distance to its tip."""
     cx, cy, ac, bc, th, t = p
     c, s = math.cos(th), math.sin(th)
     dx, dy = pts[:, 0] - cx, pts[:, 1] - cy
     u, v = c * dx + s * dy, -s * dx + c * dy
-    qx, qy, nlx, nly = _foot_points(u, v, ac, bc)
+    foot = _foot_points(u, v, ac, bc)
+    qx, qy, nlx, nly = foot
     side = nlx * (u - qx) + nly * (v - qy) - t
-    ngx, ngy = c * nlx - s * nly, s * nlx + c * nly
-    ones = np.ones(len(u))
-    side_jac = np.stack([-ngx, -ngy, -nlx * qx / ac, -nly * qy / bc, nlx * qy - nly * qx,
-                         -ones], axis=1)
-    alignment = unit[:, 0] * ngx + unit[:, 1] * ngy
+    alignment = unit[:, 0] * (c * nlx - s * nly) + unit[:, 1] * (s * nlx + c * nly)
     agrees = polarity * alignment >= OUTLINE_MIN_ALIGNMENT
-    su = np.where(u < 0, -1.0, 1.0)
-    along = polarity * su * (unit[:, 0] * c + unit[:, 1] * s)
+    along = polarity * np.where(u < 0, -1.0, 1.0) * (unit[:, 0] * c + unit[:, 1] * s)
     at_tip = ((np.abs(u) >= (1.0 - OUTLINE_TIP_REACH) * ac) & (np.abs(v) <= bc + t + OUTLINE_TOL)
               & (along >= OUTLINE_MIN_ALIGNMENT))
     # An end is the round cap of radius t about the tube-centre ellipse's tip: a pixel off the
     # axis by v meets it sqrt(t^2 - v^2) beyond a_c, not t (which pulled the ends in).
     cap = np.sqrt(np.maximum(t * t - np.minimum(v * v, 0.9 * t * t), 1e-12))
     tip = np.abs(u) - (ac + cap)
-    tip_jac = np.stack([-su * c + v * s / cap, -su * s - v * c / cap, -ones, 0.0 * ones,
-                        su * v - u * v / cap, -t / cap], axis=1)
-    return _OutlineTerms(side, side_jac, alignment, agrees, tip, tip_jac, at_tip)
+    return _OutlineTerms(side, alignment, agrees, tip, at_tip, p, u, v, foot, cap)
 
 
 def _outline_backing(p: np.ndarray, pts: np.ndarray, unit: np.ndarray, polarity: float) -> int:
@@ -1255,7 +1291,7 @@ def _fit_tyre_outline(row: np.ndarray, e: _Edges) -> np.ndarray:
         tip = terms.at_tip & (terms.tip >= -reach) & (terms.tip <= tol)
         if side.sum() + tip.sum() < OUTLINE_MIN_PIXELS:
             return row
-        jac = np.concatenate([terms.side_jac[side], terms.tip_jac[tip]])
+        jac = np.concatenate([terms.side_jacobian(side), terms.tip_jacobian(tip)])
         res = np.concatenate([terms.side[side], terms.tip[tip]])
         weight = np.minimum(1.0, tol / np.maximum(np.abs(res), 1e-9))
         normal_eq = jac.T @ (weight[:, None] * jac)
