@@ -63,6 +63,7 @@ Angles follow core.types.Ellipse: major axis from image +x toward +y, in [0, pi)
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
+from functools import lru_cache
 import math
 from typing import Sequence
 
@@ -740,10 +741,19 @@ def _geometric(conic: np.ndarray, origin: tuple[float, float], scale: float
 # ---------------------------------------------------------------------------------------------
 # Validation
 
-def _perimeter_samples(geo: np.ndarray, n: int) -> tuple[np.ndarray, ...]:
+@lru_cache(maxsize=8)
+def _circle_samples(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """(1, n) cosines and sines of n parameters evenly round the circle (read-only, shared)."""
     t = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
-    cx, cy, a, b, ang = (geo[:, k:k + 1] for k in range(5))
     ct, st = np.cos(t)[None], np.sin(t)[None]
+    ct.setflags(write=False)
+    st.setflags(write=False)
+    return ct, st
+
+
+def _perimeter_samples(geo: np.ndarray, n: int) -> tuple[np.ndarray, ...]:
+    cx, cy, a, b, ang = (geo[:, k:k + 1] for k in range(5))
+    ct, st = _circle_samples(n)
     ca, sa = np.cos(ang), np.sin(ang)
     px = cx + a * ct * ca - b * st * sa
     py = cy + a * ct * sa + b * st * ca
@@ -1162,7 +1172,6 @@ def _foot_points(x: np.ndarray, y: np.ndarray, a: float, b: float
     five did not near a thin ellipse's tips: distances up to 0.8 px long). The parameter is
     carried as its cosine and sine, each step d applied as the rotation by atan(d): the same
     root, without a sine and cosine per step."""
-    sx, sy = np.where(x < 0, -1.0, 1.0), np.where(y < 0, -1.0, 1.0)
     ax_, ay_ = np.abs(x), np.abs(y)
     # Squared distance to each sample, less ax^2 + ay^2 (the same for all samples of a point).
     d2 = (np.stack((ax_, ay_), axis=1) @ np.stack((-2.0 * a * _FOOT_COS, -2.0 * b * _FOOT_SIN))
@@ -1180,9 +1189,9 @@ def _foot_points(x: np.ndarray, y: np.ndarray, a: float, b: float
         if c.min() < 0.0 or s.min() < 0.0:  # past an axis: the point on that axis
             c, s = np.where(s < 0.0, 1.0, np.maximum(c, 0.0)), np.where(c < 0.0, 1.0,
                                                                        np.maximum(s, 0.0))
-    nx, ny = sx * b * c, sy * a * s
-    norm = np.hypot(nx, ny) + 1e-12
-    return sx * a * c, sy * b * s, nx / norm, ny / norm
+    nx, ny = np.copysign(b * c, x), np.copysign(a * s, y)
+    norm = np.sqrt(nx * nx + ny * ny) + 1e-12
+    return np.copysign(a * c, x), np.copysign(b * s, y), nx / norm, ny / norm
 
 
 @dataclass
