@@ -723,16 +723,19 @@ def _geometric(conic: np.ndarray, origin: tuple[float, float], scale: float
         x0 = (b * e - 2 * c * d) / det
         y0 = (b * d - 2 * a * e) / det
         fc = f + 0.5 * (d * x0 + e * y0)
-        q = (np.stack([np.stack([a, b / 2], -1), np.stack([b / 2, c], -1)], -2)
-             / (-fc)[:, None, None])
-    ok = np.isfinite(q).all(axis=(1, 2)) & (det > 0)
-    q = np.where(ok[:, None, None], q, np.eye(2))
-    evals, evecs = np.linalg.eigh(q)
-    ok &= evals[:, 0] > 0
-    evals = np.where(ok[:, None], evals, 1.0)
-    semi_major = 1.0 / np.sqrt(evals[:, 0])
-    semi_minor = 1.0 / np.sqrt(evals[:, 1])
-    angle = np.arctan2(evecs[:, 1, 0], evecs[:, 0, 0]) % np.pi
+        # The quadratic form [[qa, qb], [qb, qc]] of the centred ellipse; its eigenvalues in
+        # closed form (a batched LAPACK eigh costs more than the whole rest here).
+        qa, qb, qc = a / -fc, 0.5 * b / -fc, c / -fc
+        half_sum, half_diff = 0.5 * (qa + qc), 0.5 * (qa - qc)
+        radius = np.sqrt(half_diff * half_diff + qb * qb)
+        small, large = half_sum - radius, half_sum + radius
+    ok = (np.isfinite(small) & np.isfinite(large) & (det > 0) & (small > 0))
+    small, large = np.where(ok, small, 1.0), np.where(ok, large, 1.0)
+    semi_major = 1.0 / np.sqrt(small)
+    semi_minor = 1.0 / np.sqrt(large)
+    # The major axis, the small eigenvalue's eigenvector: a quarter turn from the large one's
+    # angle, atan2(2 qb, qa - qc) / 2.
+    angle = (0.5 * np.arctan2(2.0 * qb, 2.0 * half_diff) + 0.5 * np.pi) % np.pi
     geo = np.stack([x0 * scale + origin[0], y0 * scale + origin[1],
                     semi_major * scale, semi_minor * scale, angle], axis=1)
     return geo, ok & np.isfinite(geo).all(axis=1)
