@@ -1491,13 +1491,14 @@ def _distinct_best(geo: np.ndarray, score: np.ndarray, count: int) -> np.ndarray
 
 def _cluster(geo: np.ndarray, score: np.ndarray) -> np.ndarray:
     """Indices of the best-scored ellipse of each group of near-duplicates (greedy)."""
-    order = np.argsort(-score, kind='stable')
+    order = np.argsort(-score, kind='stable').tolist()
+    rows = geo.tolist()  # Python floats: a loop over numpy scalars was several times slower
     kept: list[int] = []
     for k in order:
-        cx, cy, a, b, ang = geo[k]
+        cx, cy, a, b, ang = rows[k]
         duplicate = False
         for j in kept:
-            cj = geo[j]
+            cj = rows[j]
             size = max(b, cj[3])
             if math.hypot(cx - cj[0], cy - cj[1]) > 0.2 * size:
                 continue
@@ -1510,7 +1511,7 @@ def _cluster(geo: np.ndarray, score: np.ndarray) -> np.ndarray:
             duplicate = True
             break
         if not duplicate:
-            kept.append(int(k))
+            kept.append(k)
     return np.array(kept, dtype=int)
 
 
