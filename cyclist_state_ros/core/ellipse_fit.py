@@ -401,6 +401,11 @@ _JUNCTION_CODE = _RING_RUNS >= 3
 _RING_KERNEL = np.array([[128, 1, 2], [64, 0, 4], [32, 16, 8]], np.float32)
 
 
+def _run_starts(sorted_labels: np.ndarray) -> np.ndarray:
+    """Where each run of equal labels starts in a sorted label array (np.r_ costs more)."""
+    return np.concatenate(([0], np.flatnonzero(np.diff(sorted_labels)) + 1))
+
+
 def _junctions(mask: np.ndarray) -> np.ndarray:
     """Pixels where >= 3 branches meet: >= 3 runs of set pixels around their 8-neighbour ring.
 
@@ -452,7 +457,7 @@ def _arcs(e: _Edges, params: EllipseFitParams, diagonal: bool = False) -> _Arcs:
         # Bounds and means in the turned frame (every label has >= 1 pixel).
         fx, fy = (xs + ys) / math.sqrt(2.0), (ys - xs) / math.sqrt(2.0)
         by_label = np.argsort(lab, kind='stable')
-        starts = np.r_[0, np.nonzero(np.diff(lab[by_label]))[0] + 1]
+        starts = _run_starts(lab[by_label])
         x_min = np.minimum.reduceat(fx[by_label], starts)
         x_max = np.maximum.reduceat(fx[by_label], starts)
         y_min = np.minimum.reduceat(fy[by_label], starts)
@@ -487,7 +492,7 @@ def _arcs(e: _Edges, params: EllipseFitParams, diagonal: bool = False) -> _Arcs:
     u = (xs - origin[0]) / scale
     v = (ys - origin[1]) / scale
     d = _design(u, v)
-    starts = np.r_[0, np.nonzero(np.diff(lab))[0] + 1]
+    starts = _run_starts(lab)
     n = idx.size
     # Per arc, the sums of d d^T over its pixels: the 21 distinct products, mirrored.
     rows, cols = _UPPER
@@ -567,7 +572,7 @@ def _box_combos(arcs: _Arcs, params: EllipseFitParams, tol: float) -> np.ndarray
     for quad in range(4):
         members = np.nonzero(arcs.quadrant == quad)[0]
         members = members[np.argsort(-arcs.length[members], kind='stable')]
-        options.append(np.r_[members[:params.max_arcs_per_quadrant], -1])
+        options.append(np.append(members[:params.max_arcs_per_quadrant], -1))
     grid = np.stack(np.meshgrid(*options, indexing='ij'), axis=-1).reshape(-1, 4)
     grid = grid[(grid >= 0).sum(1) >= 2]
     return grid[_position_ok(arcs, grid, tol)]
