@@ -577,8 +577,9 @@ def test_thin_rim_grows_to_the_tyre_outline_not_a_scaled_copy(rim_ratio, monkeyp
 def test_foot_points_are_the_nearest_points_of_the_ellipse(a, b):
     """The outline fit's distances: inside a thin ellipse the nearest point is on the near
     side, not the tip (Newton alone slides there); checked against a dense search. Points
-    inside near a thin ellipse's tips are where too few Newton steps left the foot point short
-    (0.43 px too far for one of these 3,000 points, with the 9 samples and 5 steps of before)."""
+    inside near a thin ellipse's tips are where too few Newton steps left the foot point short:
+    with the 9 samples and 5 steps of before, 1 of these 3,000 points was 0.24 px too far from
+    (40, 2), 15 up to 0.83 px from (110, 1.1)."""
     from cyclist_state_ros.core.ellipse_fit import _foot_points
     rng = np.random.default_rng(4)
     x, y = rng.uniform(-1.3 * a, 1.3 * a, 3000), rng.uniform(-1.5 * b - 3, 1.5 * b + 3, 3000)
