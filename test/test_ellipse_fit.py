@@ -597,6 +597,7 @@ def test_foot_points_are_the_nearest_points_of_the_ellipse(a, b):
     assert np.allclose((qx / a) ** 2 + (qy / b) ** 2, 1.0, atol=1e-6)
     inside = (x / a) ** 2 + (y / b) ** 2 < 1.0
     assert np.all((nx * (x - qx) + ny * (y - qy) < 0) == inside)  # signed: negative inside
+    assert all(len(q) == 0 for q in _foot_points(np.zeros(0), np.zeros(0), a, b))
 
 
 def _drawn_disc(center: tuple[float, float], semi_axes: tuple[float, float], angle_deg: float,

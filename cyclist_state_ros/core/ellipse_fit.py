@@ -1194,7 +1194,7 @@ def _foot_points(x: np.ndarray, y: np.ndarray, a: float, b: float
         d = f / np.where(np.abs(fp) < 1e-9, -1e-9, fp)
         root = np.sqrt(1.0 + d * d)
         c, s = (c + d * s) / root, (s - d * c) / root
-        if c.min() < 0.0 or s.min() < 0.0:  # past an axis: the point on that axis
+        if len(c) and (c.min() < 0.0 or s.min() < 0.0):  # past an axis: the point on it
             c, s = np.where(s < 0.0, 1.0, np.maximum(c, 0.0)), np.where(c < 0.0, 1.0,
                                                                        np.maximum(s, 0.0))
     nx, ny = np.copysign(b * c, x), np.copysign(a * s, y)
