@@ -48,7 +48,7 @@ def main() -> int:
     parser.add_argument('--filter', nargs='+', default=['kalman', 'kalman_ct', 'particle'])
     parser.add_argument('--repeat', type=int, default=1,
                         help='passes over each scene, a fresh tracker each (the last is printed; '
-                             'test/bench/collision_instructions.sh counts one pass)')
+                             'test/bench/instructions.sh collision counts one pass)')
     args = parser.parse_args()
     if args.repeat < 0:
         parser.error(f'--repeat must be >= 0, got {args.repeat}')
@@ -71,7 +71,7 @@ def main() -> int:
                     if len(step.tracks) == n:  # steady state: every cyclist confirmed
                         per_cyclist.append(elapsed / n)
             if not per_cyclist:
-                continue  # --repeat 0: the set-up alone (collision_instructions.sh)
+                continue  # --repeat 0: the set-up alone (instructions.sh collision)
             a = np.asarray(per_cyclist)
             print(f'{name:10s} {n:2d} cyclists: median {np.median(a):5.2f} ms/update/cyclist  '
                   f'p95 {np.percentile(a, 95):5.2f}  (n={len(a)})')

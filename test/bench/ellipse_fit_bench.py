@@ -1,5 +1,5 @@
 """Time per crop of the wheel ellipse fitter alone (a benchmark: prints numbers), and the workload
-whose machine instructions test/bench/ellipse_instructions.sh counts.
+whose machine instructions `test/bench/instructions.sh ellipse` counts.
 
   .venv/bin/python test/bench/ellipse_fit_bench.py [--crops 300] [--seed 0]
       [--synth-root DIR [--sequences PATTERN]] [--repeat 1]
