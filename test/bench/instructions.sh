@@ -3,7 +3,8 @@
 # machine swing by 2x between runs and days. callgrind counts the bench with --repeat 1 and
 # --repeat 0 (the same imports and inputs made); the difference is the work:
 #   collision: one pass over collision_predictor_bench.py's scene (100 frames by default:
-#              tracker step and warnings), e.g. instructions.sh collision --filter kalman --cyclists 1
+#              tracker step and warnings),
+#              e.g. instructions.sh collision --filter kalman --cyclists 1
 #   ellipse:   the fits of ellipse_fit_bench.py's crops, e.g. instructions.sh ellipse --crops 60
 # Further arguments go to the bench. PYTHONPATH=<tree> counts another checkout's code. About
 # 1.5 min per count (valgrind runs Python some 40 times slower).
@@ -33,4 +34,5 @@ if [ -z "$before" ] || [ -z "$after" ]; then
     echo 'instructions.sh: callgrind reported no count' >&2
     exit 1
 fi
-echo "$(( (after - before) / 1000000 )) M instructions (bench $(basename "$BENCH"), args: ${*:-the defaults})"
+echo "$(( (after - before) / 1000000 )) M instructions" \
+    "(bench $(basename "$BENCH"), args: ${*:-the defaults})"
