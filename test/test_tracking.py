@@ -790,4 +790,3 @@ def test_coordinated_turn_step_lands_on_the_turning_circle_and_on_the_straight_l
         mid = 0.3 + 0.25 * w
         assert math.hypot(sx - 2.0 * math.cos(mid), sy - 2.0 * math.sin(mid)) < 1e-14
         assert sh == 0.3 + w * 0.5
-
