@@ -273,6 +273,13 @@ def test_wrap_angle_maps_scalars_and_arrays_to_half_open_pi_interval():
     assert wrap_angle(-math.pi) == pytest.approx(math.pi)
     for a in angles:
         assert wrap_angle(float(a)) == pytest.approx(float(wrap_angle(np.array(a))), abs=1e-12)
+    # Long arrays (a particle cloud's) take another formula: the same angles, the same interval.
+    many = np.random.default_rng(0).uniform(-20.0, 20.0, 5000)
+    many[:len(angles)] = angles
+    long_wrapped = wrap_angle(many)
+    assert np.all(long_wrapped > -math.pi) and np.all(long_wrapped <= math.pi)
+    short_wrapped = np.concatenate([wrap_angle(c) for c in np.array_split(many, 50)])
+    assert np.allclose(long_wrapped, short_wrapped, rtol=0.0, atol=1e-12)
 
 
 def test_camera_mounting_is_cached_read_only_and_per_camera():

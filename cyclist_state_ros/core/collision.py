@@ -19,7 +19,7 @@ import numpy as np
 
 from cyclist_state_ros.core.ego import EgoVehicle
 from cyclist_state_ros.core.tracking import (ConstantVelocityKalman, LeanTurn, MotionSamples,
-                                             Track, ct_step)
+                                             Track, cos_sin_single, ct_step)
 from cyclist_state_ros.core.types import (CollisionWarning, LEVEL_CAUTION, LEVEL_CRITICAL,
                                           LEVEL_NONE, LEVEL_WARNING)
 
@@ -160,9 +160,9 @@ def predict_paths(motion: MotionSamples, times: np.ndarray, accel: np.ndarray | 
     mid = 0.5 * (heading[:, 1:] + heading[:, :-1])
     # x and y as contiguous planes (an interleaved (n, T, 2) array makes every write strided).
     xy = np.empty((2, n, t.shape[1]))
-    for k, trig in enumerate((np.cos, np.sin)):
+    for k, trig in enumerate(cos_sin_single(mid)):  # < 1e-5 m over a 3 s path
         xy[k, :, 0] = 0.0
-        np.cumsum(step * trig(mid), axis=1, out=xy[k, :, 1:])
+        np.cumsum(step * trig, axis=1, out=xy[k, :, 1:])
         xy[k] += motion.xy[:, k, None]
     return np.moveaxis(xy, 0, -1)
 

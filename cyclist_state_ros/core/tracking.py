@@ -112,13 +112,19 @@ def ego_displacement(speed: float, yaw_rate: float, dt: float) -> tuple[float, f
 
 
 def systematic_resample(weights: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """Systematic resampling indices (the algorithm of filterpy.monte_carlo.systematic_resample,
-    vectorised, and drawing from our seeded generator rather than numpy's global one)."""
+    """Systematic resampling indices: filterpy.monte_carlo.systematic_resample's draw, from our
+    seeded generator rather than numpy's global one.
+
+    Particle i is copied once for each point (u + j) / n below its cumulative weight and not
+    below the one before; the counts come from ceil(cumulative * n - u) in O(n) where a search
+    of every point costs a sort's comparisons.
+    """
     n = len(weights)
-    positions = (rng.random() + np.arange(n)) / n
+    u = rng.random()
     cumulative = np.cumsum(weights)
-    cumulative[-1] = 1.0  # guard against round-off below 1
-    return np.searchsorted(cumulative, positions, side='right')
+    cumulative[-1] = 1.0  # round-off below 1 would drop the last points
+    below = np.clip(np.ceil(cumulative * n - u), 0, n).astype(np.intp)
+    return np.repeat(np.arange(n), np.diff(below, prepend=0))
 
 
 def gaussian_samples(mean: np.ndarray, cov: np.ndarray, n: int,
@@ -134,18 +140,37 @@ def _rot(angle: float) -> np.ndarray:
     return np.array([[c, -s], [s, c]])
 
 
+def cos_sin_single(angle: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """cos and sin of float64 angles at single precision (error < 1e-6 for |angle| < 10).
+
+    numpy's float32 trig is vectorised, its float64 trig calls libm per element: 5-6 times the
+    time, and a fifth of a particle filter's. A particle cloud's spread or a 3 s path needs
+    micrometres, not nanometres.
+    """
+    a = angle.astype(np.float32)
+    return np.cos(a).astype(np.float64), np.sin(a).astype(np.float64)
+
+
 def ct_step(heading: np.ndarray | float, speed: np.ndarray | float, omega: np.ndarray | float,
-            dt: np.ndarray | float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+            dt: np.ndarray | float, single_precision_trig: bool = False
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Coordinated turn over dt: displacement (dx, dy) and new heading (arrays broadcast).
 
     The chord of the arc points along the mid-step heading and is speed * dt * sin(h) / h long
     for half the turn h: one formula for straight and turning motion, without the cancellation
-    of speed / omega * (sin(end) - sin(start)) at small turn rates.
+    of speed / omega * (sin(end) - sin(start)) at small turn rates. single_precision_trig (array
+    heading and omega): the trig of cos_sin_single, for a particle cloud.
     """
     half = 0.5 * omega * dt
     mid = heading + half
-    chord = speed * dt * np.sinc(half / np.pi)  # np.sinc(x) = sin(pi x) / (pi x), 1 at 0
-    return chord * np.cos(mid), chord * np.sin(mid), heading + omega * dt
+    if single_precision_trig:
+        # np.sinc(x) = sin(pi x) / (pi x), 1 at 0, computed in x's float32
+        chord = speed * dt * np.sinc(half.astype(np.float32) / np.float32(np.pi))
+        cos_mid, sin_mid = cos_sin_single(mid)
+    else:
+        chord = speed * dt * np.sinc(half / np.pi)
+        cos_mid, sin_mid = np.cos(mid), np.sin(mid)
+    return chord * cos_mid, chord * sin_mid, heading + omega * dt
 
 
 @dataclass
@@ -656,13 +681,26 @@ class CoordinatedTurnUnscented:
         return MotionSamples(s[:, :2], s[:, 2], s[:, 3], s[:, 4])
 
 
-def robust_loglik(residual: np.ndarray | float, sigma: np.ndarray | float) -> np.ndarray:
-    """Log-likelihood (up to a constant) of a residual under 0.9 N(0, sigma) plus a 0.1 floor.
+# Roughening std of x, y (m), heading (rad, for a particle of 4 m/s or less), speed (m/s) and
+# turn rate (rad/s), as a column against the particle rows.
+_ROUGHENING_SIGMAS = np.array([[0.04], [0.04], [0.04], [0.1], [0.02]])
+
+
+def robust_likelihood(residual: np.ndarray, sigma: np.ndarray | float) -> np.ndarray:
+    """Likelihood (up to a factor) of residuals under 0.9 N(0, sigma) plus a 0.1 floor.
 
     Normalised per sigma: where sigma differs between particles, a broad one must not score as
     well as a sharp one that predicts as closely.
     """
-    return np.log(0.9 * np.exp(-0.5 * (residual / sigma) ** 2) / sigma + 0.1)
+    # 0.9 exp(-(r / sigma)^2 / 2) / sigma + 0.1, in one buffer (particle-sized arrays).
+    z = np.divide(residual, sigma)
+    np.square(z, out=z)
+    z *= -0.5
+    np.exp(z, out=z)
+    z *= 0.9
+    z /= sigma
+    z += 0.1
+    return z
 
 
 class CoordinatedTurnParticle:
@@ -710,6 +748,7 @@ class CoordinatedTurnParticle:
         self.manoeuvring = (rng.random(n) < 0.5 if params.manoeuvre_accel_sigma > 0
                             else np.zeros(n, dtype=bool))
         self._cache: tuple[np.ndarray, np.ndarray] | None = None
+        self._trig: tuple[np.ndarray, np.ndarray] | None = None
 
     def predict(self, dt: float) -> None:
         n = self.p.shape[1]
@@ -728,23 +767,34 @@ class CoordinatedTurnParticle:
         p = self.p
         speed = np.maximum(p[3] + 0.5 * speed_noise, 0.0)
         omega = p[4] + 0.5 * omega_noise
-        dx, dy, h = ct_step(p[2], speed, omega, dt)
+        dx, dy, h = ct_step(p[2], speed, omega, dt, single_precision_trig=True)
         p[0] += dx
         p[1] += dy
         p[2] = wrap_angle(h)
         p[3] = np.clip(speed + 0.5 * speed_noise, 0.0, self.params.max_speed)
         p[4] = np.clip(omega + 0.5 * omega_noise, -1.5, 1.5)
-        self._cache = None
+        self._cache = self._trig = None
 
     def apply_ego_motion(self, dx: float, dy: float, dyaw: float) -> None:
-        self.p[:2] = _rot(-dyaw) @ (self.p[:2] - ((dx,), (dy,)))
+        c, s = math.cos(dyaw), math.sin(dyaw)  # rotation by -dyaw, row by row
+        x, y = self.p[0] - dx, self.p[1] - dy
+        self.p[0] = c * x + s * y
+        self.p[1] = c * y - s * x
         self.p[2] = wrap_angle(self.p[2] - dyaw)
-        self._cache = None
+        self._cache = self._trig = None
+
+    def _heading_trig(self) -> tuple[np.ndarray, np.ndarray]:
+        # The moments before an update, the update and the moments after it (unless it
+        # resamples) all need these of the same headings.
+        if self._trig is None:
+            self._trig = cos_sin_single(self.p[2])
+        return self._trig
 
     def _moments(self) -> tuple[np.ndarray, np.ndarray]:
         if self._cache is None:
             p = self.p
-            s = np.stack([p[0], p[1], p[3] * np.cos(p[2]), p[3] * np.sin(p[2])])
+            cos_h, sin_h = self._heading_trig()
+            s = np.stack([p[0], p[1], p[3] * cos_h, p[3] * sin_h])
             mean = s @ self.w
             d = s - mean[:, None]
             self._cache = (mean, (d * self.w) @ d.T)
@@ -775,7 +825,8 @@ class CoordinatedTurnParticle:
             return -0.5 * self._squared_distances(x, y, meas.cov)
         # A single wheel: each particle predicts where that wheel is from its own heading.
         offset = self.params.half_wheelbase
-        ux, uy = offset * np.cos(self.p[2]), offset * np.sin(self.p[2])
+        cos_h, sin_h = self._heading_trig()
+        ux, uy = offset * cos_h, offset * sin_h
         cov = meas.single_wheel_cov + 0.1 ** 2 * np.eye(2)
         signs = {WHEEL_FRONT: (1.0,), WHEEL_REAR: (-1.0,)}.get(meas.single_wheel_label,
                                                                (1.0, -1.0))
@@ -794,6 +845,9 @@ class CoordinatedTurnParticle:
                                     else (meas.heading, meas.heading_sigma))
         weave = self.params.heading_weave_sigma
         ratio_weave = weave if self.params.axis_ratio_heading_update else 0.0
+        # The heading cues' likelihoods multiplied, then one log: each lies in [0.1, 45.1]
+        # (sigma >= 0.02), so their product cannot overflow.
+        heading_lik: np.ndarray | None = None
         if self.params.heading_update:
             if math.isfinite(pair_heading):
                 diff = wrap_angle(h - pair_heading)
@@ -802,17 +856,25 @@ class CoordinatedTurnParticle:
                 sigma = math.hypot(max(pair_sigma, 0.05), weave)
                 # Mixed with a uniform floor: a wrong pair vector must not kill the right
                 # particles.
-                loglik += robust_loglik(diff, sigma)
+                heading_lik = robust_likelihood(diff, sigma)
             if separate or not math.isfinite(pair_heading):
                 # sin and cos of h - bearing from h's own, once for every wheel.
-                cos_h, sin_h = np.cos(h), np.sin(h)
+                cos_h, sin_h = self._heading_trig()
                 for b, q, qs, ce in zip(meas.wheel_bearing, meas.wheel_ratio,
                                         meas.wheel_ratio_sigma, meas.wheel_cos_elevation):
                     cb, sb = math.cos(b), math.sin(b)
                     pred = ce * np.abs(sin_h * cb - cos_h * sb)
                     # The weave turns the frame about the motion: in ratio units, per particle.
-                    sigma = np.hypot(max(qs, 0.02), ratio_weave * ce * (cos_h * cb + sin_h * sb))
-                    loglik += robust_loglik(pred - q, sigma)
+                    # (np.hypot would call libm per particle.)
+                    spread = ratio_weave * ce * (cos_h * cb + sin_h * sb)
+                    sigma = np.sqrt(max(qs, 0.02) ** 2 + spread * spread)
+                    lik = robust_likelihood(pred - q, sigma)
+                    if heading_lik is None:
+                        heading_lik = lik
+                    else:
+                        heading_lik *= lik
+        if heading_lik is not None:
+            loglik += np.log(heading_lik)
         logw = np.log(np.maximum(self.w, 1e-300)) + loglik
         logw -= logw.max()
         w = np.exp(logw)
@@ -821,6 +883,7 @@ class CoordinatedTurnParticle:
         if 1.0 / np.sum(self.w ** 2) < n / 2:
             idx = systematic_resample(self.w, self.rng)
             self.p = p = self.p[:, idx]
+            self._trig = None
             self.manoeuvring = self.manoeuvring[idx]
             self.w = np.full(n, 1.0 / n)
             # Roughening keeps the cloud from collapsing onto a few copies. Half these sizes
@@ -829,11 +892,13 @@ class CoordinatedTurnParticle:
             # across its path in proportion to its speed: capped at a 4 m/s particle's, so
             # that where that position is sharp (a far rider) fast particles are not the ones
             # it thins out.
-            p[:2] += self.rng.normal(0.0, 0.04, (n, 2)).T
-            cap = np.minimum(1.0, 4.0 / np.maximum(p[3], 1e-6))
-            p[2] = wrap_angle(p[2] + self.rng.normal(0.0, 1.0, n) * 0.04 * cap)
-            p[3] = np.maximum(p[3] + self.rng.normal(0.0, 0.1, n), 0.0)
-            p[4] += self.rng.normal(0.0, 0.02, n)
+            jitter = self.rng.standard_normal((5, n))
+            jitter *= _ROUGHENING_SIGMAS
+            jitter[2] *= np.minimum(1.0, 4.0 / np.maximum(p[3], 1e-6))
+            p[:2] += jitter[:2]
+            p[2] = wrap_angle(p[2] + jitter[2])
+            p[3] = np.maximum(p[3] + jitter[3], 0.0)
+            p[4] += jitter[4]
         self._cache = None
 
     def mean_cov(self) -> tuple[np.ndarray, np.ndarray]:
@@ -844,8 +909,8 @@ class CoordinatedTurnParticle:
         mean, _ = self._moments()
         if math.hypot(mean[2], mean[3]) > self.params.min_speed_for_heading:
             return math.atan2(mean[3], mean[2])
-        h = self.p[2]
-        return math.atan2(float(self.w @ np.sin(h)), float(self.w @ np.cos(h)))
+        cos_h, sin_h = self._heading_trig()
+        return math.atan2(float(self.w @ sin_h), float(self.w @ cos_h))
 
     def responsive_heading(self) -> float:
         return self.heading()
@@ -857,7 +922,11 @@ class CoordinatedTurnParticle:
                              np.array([math.hypot(mean[2], mean[3])]), np.array([omega]))
 
     def samples(self, n: int, rng: np.random.Generator) -> MotionSamples:
-        s = self.p[:, rng.choice(self.p.shape[1], size=n, p=self.w)]
+        # rng.choice(len(w), n, p=w)'s own algorithm, the same indices from the same stream,
+        # without its checks of w (half its time).
+        cdf = np.cumsum(self.w)
+        cdf /= cdf[-1]
+        s = self.p[:, cdf.searchsorted(rng.random(n), side='right')]
         return MotionSamples(s[:2].T.copy(), s[2], s[3], s[4])
 
 

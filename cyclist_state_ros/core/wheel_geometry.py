@@ -196,10 +196,15 @@ def heading_candidates(bearing: float, delta: float) -> np.ndarray:
 
 def wrap_angle(a: np.ndarray | float) -> np.ndarray | float:
     """Angles to (-pi, pi]."""
-    # A modulo, not arctan2(sin, cos): a quarter of the time on the particle filter's arrays.
+    # Whole turns off, not arctan2(sin, cos). Long arrays (particles) count the turns with
+    # ceil, which is vectorised where np.mod calls fmod per element (a quarter of the time at
+    # 2,000); short ones take np.mod, one numpy call fewer.
     if isinstance(a, (float, int)):
         return math.pi - (math.pi - a) % (2.0 * math.pi)
-    return np.pi - np.mod(np.pi - np.asarray(a, dtype=float), 2.0 * np.pi)
+    a = np.asarray(a, dtype=float)
+    if a.size < 128:
+        return np.pi - np.mod(np.pi - a, 2.0 * np.pi)
+    return a - 2.0 * np.pi * np.ceil((a - np.pi) / (2.0 * np.pi))
 
 
 def _inv2(a: float, b: float, d: float) -> tuple[float, float, float]:
