@@ -131,6 +131,26 @@ def test_systematic_resampling_matches_filterpy():
     assert np.array_equal(systematic_resample(w, SameOffset()), expected)
 
 
+def test_systematic_resampling_copies_each_particle_floor_or_ceil_of_n_times_its_weight():
+    from cyclist_state_ros.core.tracking import systematic_resample
+    rng = np.random.default_rng(3)
+    for n, power in ((1, 1.0), (7, 1.0), (2000, 1.0), (2000, 30.0), (3, 200.0)):
+        w = rng.random(n) ** power
+        w /= w.sum()
+        idx = systematic_resample(w, rng)
+        assert len(idx) == n and np.all(np.diff(idx) >= 0)
+        counts = np.bincount(idx, minlength=n)
+        assert np.all(np.abs(counts - n * w) < 1.0 + 1e-9)
+
+
+def test_single_precision_trig_is_within_1e_6_and_float64():
+    from cyclist_state_ros.core.tracking import cos_sin_single
+    angle = np.random.default_rng(0).uniform(-10.0, 10.0, 100000)
+    cos, sin = cos_sin_single(angle)
+    assert cos.dtype == sin.dtype == np.float64
+    assert np.abs(cos - np.cos(angle)).max() < 1e-6 and np.abs(sin - np.sin(angle)).max() < 1e-6
+
+
 def test_turn_rate_is_the_heading_slope_across_the_wrap():
     from cyclist_state_ros.core.tracking import Track
     from cyclist_state_ros.core.wheel_geometry import wrap_angle
@@ -787,6 +807,13 @@ def test_coordinated_turn_step_lands_on_the_turning_circle_and_on_the_straight_l
     assert np.allclose(dx, end[0], rtol=0, atol=1e-12)
     assert np.allclose(dy, end[1], rtol=0, atol=1e-12)
     assert np.allclose(new_heading, heading + omega * dt, rtol=0, atol=0)
+    # A particle cloud's step, with single-precision trig: on the same circle to a micrometre,
+    # and straight where a particle does not turn.
+    fx, fy, fh = ct_step(heading, speed, np.r_[omega[:2], 0.0], dt, single_precision_trig=True)
+    assert np.allclose(fx[:2], end[0, :2], rtol=0, atol=1e-6)
+    assert np.allclose(fy[:2], end[1, :2], rtol=0, atol=1e-6)
+    assert math.hypot(fx[2] - 4.9 * math.cos(3.0), fy[2] - 4.9 * math.sin(3.0)) < 1e-6
+    assert np.array_equal(fh, heading + np.r_[omega[:2], 0.0] * dt)
     for w in (0.0, 1e-9, -1e-7):
         sx, sy, sh = ct_step(0.3, 4.0, w, 0.5)
         mid = 0.3 + 0.25 * w

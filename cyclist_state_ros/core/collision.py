@@ -160,7 +160,8 @@ def predict_paths(motion: MotionSamples, times: np.ndarray, accel: np.ndarray | 
     mid = 0.5 * (heading[:, 1:] + heading[:, :-1])
     # x and y as contiguous planes (an interleaved (n, T, 2) array makes every write strided).
     xy = np.empty((2, n, t.shape[1]))
-    for k, trig in enumerate(cos_sin_single(mid)):  # < 1e-5 m over a 3 s path
+    # Single-precision trig: at most 2e-5 m off after 3 s at 12 m/s.
+    for k, trig in enumerate(cos_sin_single(mid)):
         xy[k, :, 0] = 0.0
         np.cumsum(step * trig, axis=1, out=xy[k, :, 1:])
         xy[k] += motion.xy[:, k, None]
