@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from collision_sim import crossing_clear, crossing_collision
-from cyclist_state_ros.core.collision import (CollisionParams, CollisionPredictor,
+from cyclist_state_ros.core.collision import (_prediction, CollisionParams, CollisionPredictor,
                                               WarningHysteresis, ego_poses, first_inside,
                                               predict_paths, raw_level)
 from cyclist_state_ros.core.ego import EgoVehicle
@@ -37,6 +37,26 @@ def test_braking_hypotheses_stop_instead_of_reversing():
     motion = MotionSamples(np.zeros((1, 2)), np.zeros(1), np.array([2.0]), np.zeros(1))
     path = predict_paths(motion, np.array([0.0, 1.0, 2.0, 3.0]), accel=np.array([-2.0]))
     assert path[0, :, 0] == pytest.approx([0.0, 1.0, 1.0, 1.0])
+
+
+@pytest.mark.parametrize('n_colliding', [0, 1, 2, 7, 8])
+def test_probability_and_ttc_of_the_hypotheses(n_colliding):
+    # Row 0 is the mean path, which never collides here: the TTC is the colliding hypotheses'
+    # median (np.median's value, even counts averaging the middle two), the probability their
+    # share.
+    ego = EgoVehicle()
+    rng = np.random.default_rng(n_colliding)
+    ttc = np.full(21, np.inf)
+    ttc[1 + rng.choice(20, n_colliding, replace=False)] = rng.uniform(0.1, 3.0, n_colliding)
+    paths = np.zeros((21, 31, 2))
+    paths[0, 0] = (ego.x_front + 3.0, 4.0)
+    pred = _prediction(paths, ttc, ego)
+    assert pred.probability == n_colliding / 20
+    hits = ttc[1:][np.isfinite(ttc[1:])]
+    assert pred.time_to_collision == (float(np.median(hits)) if n_colliding else math.inf)
+    assert pred.distance == pytest.approx(math.hypot(3.0, 4.0 - ego.width / 2))
+    ttc[0] = 1.25  # a colliding mean path gives the TTC
+    assert _prediction(paths, ttc, ego).time_to_collision == 1.25
 
 
 def test_hysteresis_raises_after_frames_and_holds():

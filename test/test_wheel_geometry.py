@@ -5,10 +5,12 @@ import math
 
 import numpy as np
 import pytest
+from scipy.optimize import linear_sum_assignment
 
 from cyclist_state_ros.core.camera import tdcb_default_camera
-from cyclist_state_ros.core.cyclist_association import (PairingParams, associate, pair_wheels,
-                                                        TrackLife, TrackLifeParams)
+from cyclist_state_ros.core.cyclist_association import (PairingParams, associate,
+                                                        circular_mean, pair_wheels, TrackLife,
+                                                        TrackLifeParams)
 from cyclist_state_ros.core.types import Ellipse, WHEEL_FRONT, WHEEL_REAR, WHEEL_UNKNOWN
 from cyclist_state_ros.core.wheel_geometry import (WheelGeometryParams, lean_from_tilt,
                                                    mid_plane_axis_ratio, wheels_on_ground,
@@ -177,6 +179,41 @@ def test_associate_respects_the_gate():
     cost = np.array([[1.0, 50.0], [np.inf, 2.0], [3.0, np.inf]])
     matches, rows, cols = associate(cost, gate=10.0)
     assert sorted(matches) == [(0, 0), (1, 1)] and rows == [2] and cols == []
+
+
+@pytest.mark.parametrize('shape', [(1, 1), (1, 4), (5, 1)])
+def test_associate_with_one_track_or_measurement_is_the_hungarian_optimum(shape):
+    # The single-row and single-column case skips the solver: it must answer as the solver
+    # does, barred cells (inf, NaN, over the gate) included.
+    rng = np.random.default_rng(7)
+    for _ in range(200):
+        cost = rng.uniform(0.0, 20.0, shape)
+        cost[rng.random(shape) < 0.3] = np.inf
+        cost[rng.random(shape) < 0.1] = np.nan
+        matches, rows, cols = associate(cost, gate=12.0)
+        allowed = np.isfinite(cost) & (cost <= 12.0)
+        r, c = linear_sum_assignment(np.where(allowed, cost, 1e9))
+        expected = [(int(i), int(j)) for i, j in zip(r, c) if allowed[i, j]]
+        assert matches == expected
+        assert rows == [i for i in range(shape[0]) if i not in {m[0] for m in matches}]
+        assert cols == [j for j in range(shape[1]) if j not in {m[1] for m in matches}]
+
+
+def test_circular_mean_weighs_by_inverse_variance_across_the_wrap():
+    # Plain floats: the numpy formula's numbers, to round-off.
+    rng = np.random.default_rng(3)
+    for _ in range(500):
+        n = int(rng.integers(1, 4))
+        angles = rng.uniform(-4.0, 4.0, n)
+        sigmas = rng.uniform(5e-4, 1.0, n)
+        w = 1.0 / np.maximum(sigmas, 1e-3) ** 2
+        ref = angles[np.argmax(w)]
+        mean = ref + np.sum(w * wrap_angle(angles - ref)) / np.sum(w)
+        heading, sigma = circular_mean(list(angles), list(sigmas))
+        assert heading == pytest.approx(float(wrap_angle(mean)), abs=1e-12)
+        assert sigma == pytest.approx(1.0 / math.sqrt(np.sum(w)), rel=1e-12)
+    heading, sigma = circular_mean([math.pi - 0.1, -math.pi + 0.1], [0.1, 0.1])
+    assert heading == pytest.approx(math.pi) and sigma == pytest.approx(0.1 / math.sqrt(2))
 
 
 def test_track_life_m_of_n():

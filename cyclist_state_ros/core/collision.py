@@ -156,7 +156,7 @@ def predict_paths(motion: MotionSamples, times: np.ndarray, accel: np.ndarray | 
         turned = omega[:, None] * t
     heading = motion.heading[:, None] + turned
     # Integrate the arc step by step at the mid-step heading (exact enough at 0.1 s steps).
-    step = np.diff(distance, axis=1)
+    step = distance[:, 1:] - distance[:, :-1]
     mid = 0.5 * (heading[:, 1:] + heading[:, :-1])
     # x and y as contiguous planes (an interleaved (n, T, 2) array makes every write strided).
     xy = np.empty((2, n, t.shape[1]))
@@ -165,7 +165,7 @@ def predict_paths(motion: MotionSamples, times: np.ndarray, accel: np.ndarray | 
         xy[k, :, 0] = 0.0
         np.cumsum(step * trig, axis=1, out=xy[k, :, 1:])
         xy[k] += motion.xy[:, k, None]
-    return np.moveaxis(xy, 0, -1)
+    return xy.transpose(1, 2, 0)
 
 
 def _to_ego_frames(paths: np.ndarray, poses: np.ndarray) -> np.ndarray:
@@ -176,7 +176,7 @@ def _to_ego_frames(paths: np.ndarray, poses: np.ndarray) -> np.ndarray:
     out = np.empty((2,) + dx.shape)  # planes, as predict_paths' (no strided writes)
     out[0] = c * dx + s * dy
     out[1] = -s * dx + c * dy
-    return np.moveaxis(out, 0, -1)
+    return out.transpose(1, 2, 0)
 
 
 def first_inside(paths: np.ndarray, poses: np.ndarray, times: np.ndarray, ego: EgoVehicle,
@@ -291,7 +291,7 @@ def assess(track: Track, ego: EgoVehicle, ego_speed: float, ego_yaw_rate: float,
                 and abs(a_mean) >= params.accel_hold_significance * a_sigma)
         if abs(a_mean) < params.accel_significance * a_sigma and not held:
             a_mean = 0.0
-        a_mean = float(np.clip(a_mean, -params.max_observed_decel, params.max_observed_accel))
+        a_mean = min(max(a_mean, -params.max_observed_decel), params.max_observed_accel)
     else:
         a_mean, a_sigma = 0.0, 0.0
     observed = observed_turn_rate(track, params)
@@ -333,11 +333,14 @@ def _prediction(paths: np.ndarray, ttc_all: np.ndarray, ego: EgoVehicle) -> Pred
     """Probability and TTC from the paths' collision times (row 0: the mean path)."""
     mean_path, ttc_samples, ttc_mean = paths[:1], ttc_all[1:], float(ttc_all[0])
     colliding = np.isfinite(ttc_samples)
-    probability = float(colliding.mean())
+    hits = np.sort(ttc_samples[colliding])
+    probability = len(hits) / len(ttc_samples)
     if math.isfinite(ttc_mean):
         ttc = ttc_mean
-    elif colliding.any():
-        ttc = float(np.median(ttc_samples[colliding]))
+    elif len(hits):
+        # The median, as np.median computes it, without its generic machinery.
+        mid = len(hits) // 2
+        ttc = float(hits[mid] if len(hits) % 2 else (hits[mid - 1] + hits[mid]) / 2.0)
     else:
         ttc = math.inf
     distance = float(ego.distance(mean_path[0, 0]))

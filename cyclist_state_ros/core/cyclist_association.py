@@ -101,11 +101,13 @@ class CyclistMeasurement:
 
 def circular_mean(angles: list[float], sigmas: list[float]) -> tuple[float, float]:
     """Inverse-variance weighted mean of angles that are already close to one another."""
-    w = np.array([1.0 / max(s, 1e-3) ** 2 for s in sigmas])
-    a = np.asarray(angles)
-    ref = a[int(np.argmax(w))]
-    mean = ref + float(np.sum(w * wrap_angle(a - ref)) / np.sum(w))
-    return float(wrap_angle(mean)), float(1.0 / math.sqrt(np.sum(w)))
+    # Plain floats: one to three angles, where numpy's per-call overhead is the time. (Sums in
+    # order, as numpy's of so few elements.)
+    w = [1.0 / max(float(s), 1e-3) ** 2 for s in sigmas]
+    ref = float(angles[w.index(max(w))])
+    total = sum(w)
+    mean = ref + sum(wi * wrap_angle(float(a) - ref) for wi, a in zip(w, angles)) / total
+    return wrap_angle(mean), 1.0 / math.sqrt(total)
 
 
 def _measurement(wheels: WheelsOnGround, idx: list[int], labels: np.ndarray,
@@ -246,10 +248,17 @@ def associate(cost: np.ndarray, gate: float) -> tuple[list[tuple[int, int]], lis
     if n_rows == 0 or n_cols == 0:
         return [], list(range(n_rows)), list(range(n_cols))
     barred = ~np.isfinite(cost) | (cost > gate)
-    # A finite stand-in larger than any allowed total keeps the solver away from barred cells.
-    big = (np.nansum(np.where(barred, 0.0, np.abs(cost))) + 1.0) * 10.0
-    rows, cols = linear_sum_assignment(np.where(barred, big, cost))
-    matches = [(int(r), int(c)) for r, c in zip(rows, cols) if not barred[r, c]]
+    if n_rows == 1 or n_cols == 1:
+        # One track or one measurement (most frames): the cheapest allowed cell is the optimum.
+        flat = np.where(barred, np.inf, cost).ravel()
+        best = int(np.argmin(flat))
+        matches = [] if not math.isfinite(flat[best]) else (
+            [(0, best)] if n_rows == 1 else [(best, 0)])
+    else:
+        # A finite stand-in larger than any allowed total keeps the solver away from barred cells.
+        big = (np.nansum(np.where(barred, 0.0, np.abs(cost))) + 1.0) * 10.0
+        rows, cols = linear_sum_assignment(np.where(barred, big, cost))
+        matches = [(int(r), int(c)) for r, c in zip(rows, cols) if not barred[r, c]]
     matched_r = {r for r, _ in matches}
     matched_c = {c for _, c in matches}
     return (matches, [r for r in range(n_rows) if r not in matched_r],

@@ -116,15 +116,20 @@ def systematic_resample(weights: np.ndarray, rng: np.random.Generator) -> np.nda
     seeded generator rather than numpy's global one.
 
     Particle i is copied once for each point (u + j) / n below its cumulative weight and not
-    below the one before; the counts come from ceil(cumulative * n - u) in O(n) where a search
-    of every point costs a sort's comparisons.
+    below the one before. below[i] = ceil(cumulative[i] * n - u) points lie below particle i's
+    cumulative weight, so point j goes to the number of particles with below <= j: a bincount's
+    cumulative sum, O(n) where a search of every point costs a sort's comparisons (and
+    np.repeat of the counts copies element by element).
     """
     n = len(weights)
     u = rng.random()
     cumulative = np.cumsum(weights)
     cumulative[-1] = 1.0  # round-off below 1 would drop the last points
-    below = np.clip(np.ceil(cumulative * n - u), 0, n).astype(np.intp)
-    return np.repeat(np.arange(n), np.diff(below, prepend=0))
+    cumulative *= n
+    cumulative -= u
+    # >= 0, as u < 1; counts of n or more (round-off above 1) fall outside the first n.
+    below = np.ceil(cumulative, out=cumulative).astype(np.intp)
+    return np.bincount(below, minlength=n)[:n].cumsum()
 
 
 def gaussian_samples(mean: np.ndarray, cov: np.ndarray, n: int,
@@ -761,8 +766,10 @@ class CoordinatedTurnParticle:
                                    prm.steady_accel_sigma)
         else:
             accel_sigma = np.full(n, prm.accel_sigma)
-        speed_noise = rng.standard_normal(n) * (accel_sigma * sd)
-        omega_noise = rng.normal(0.0, self.params.particle_turn_accel_sigma * sd, n)
+        # One draw for both noises: the stream's values, in the order two draws took them.
+        speed_noise, omega_noise = rng.standard_normal((2, n))
+        speed_noise *= accel_sigma * sd
+        omega_noise *= self.params.particle_turn_accel_sigma * sd
         # Integrate the noise over the step (half at the start) so positions spread like CV's.
         p = self.p
         speed = np.maximum(p[3] + 0.5 * speed_noise, 0.0)
@@ -794,7 +801,10 @@ class CoordinatedTurnParticle:
         if self._cache is None:
             p = self.p
             cos_h, sin_h = self._heading_trig()
-            s = np.stack([p[0], p[1], p[3] * cos_h, p[3] * sin_h])
+            s = np.empty((4, p.shape[1]))  # written in place: np.stack copies once more
+            s[:2] = p[:2]
+            np.multiply(p[3], cos_h, out=s[2])
+            np.multiply(p[3], sin_h, out=s[3])
             mean = s @ self.w
             d = s - mean[:, None]
             self._cache = (mean, (d * self.w) @ d.T)
@@ -882,7 +892,7 @@ class CoordinatedTurnParticle:
         n = len(self.w)
         if 1.0 / np.sum(self.w ** 2) < n / 2:
             idx = systematic_resample(self.w, self.rng)
-            self.p = p = self.p[:, idx]
+            self.p = p = self.p.take(idx, axis=1)  # a fifth of p[:, idx]'s time
             self._trig = None
             self.manoeuvring = self.manoeuvring[idx]
             self.w = np.full(n, 1.0 / n)
@@ -926,7 +936,7 @@ class CoordinatedTurnParticle:
         # without its checks of w (half its time).
         cdf = np.cumsum(self.w)
         cdf /= cdf[-1]
-        s = self.p[:, cdf.searchsorted(rng.random(n), side='right')]
+        s = self.p.take(cdf.searchsorted(rng.random(n), side='right'), axis=1)
         return MotionSamples(s[:2].T.copy(), s[2], s[3], s[4])
 
 

@@ -190,8 +190,9 @@ def mid_plane_axis_ratio(outline_ratio: float, outline_sigma: float,
 
 def heading_candidates(bearing: float, delta: float) -> np.ndarray:
     """The four headings at |heading - bearing| = delta modulo pi (rad, wrapped to (-pi, pi])."""
-    return wrap_angle(np.array([bearing + delta, bearing - delta, bearing + math.pi + delta,
-                                bearing + math.pi - delta]))
+    bearing, delta = float(bearing), float(delta)
+    return np.array([wrap_angle(h) for h in (bearing + delta, bearing - delta,
+                                             bearing + math.pi + delta, bearing + math.pi - delta)])
 
 
 def wrap_angle(a: np.ndarray | float) -> np.ndarray | float:
