@@ -333,12 +333,13 @@ def _prediction(paths: np.ndarray, ttc_all: np.ndarray, ego: EgoVehicle) -> Pred
     """Probability and TTC from the paths' collision times (row 0: the mean path)."""
     mean_path, ttc_samples, ttc_mean = paths[:1], ttc_all[1:], float(ttc_all[0])
     colliding = np.isfinite(ttc_samples)
-    hits = np.sort(ttc_samples[colliding])
+    hits = ttc_samples[colliding]
     probability = len(hits) / len(ttc_samples)
     if math.isfinite(ttc_mean):
         ttc = ttc_mean
     elif len(hits):
         # The median, as np.median computes it, without its generic machinery.
+        hits.sort()  # a copy already (boolean indexing); only sorted where it is needed
         mid = len(hits) // 2
         ttc = float(hits[mid] if len(hits) % 2 else (hits[mid - 1] + hits[mid]) / 2.0)
     else:
